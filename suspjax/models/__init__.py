@@ -1,0 +1,16 @@
+"""Vehicle models: each a :class:`~suspjax.models.base.Model` plus a parameter pytree."""
+
+from suspjax.models.base import GRAVITY, Model, limit_force, tire_force
+from suspjax.models.front_axle import FrontAxleParams, front_axle
+from suspjax.models.quarter_car import QuarterCarParams, quarter_car
+
+__all__ = [
+    "GRAVITY",
+    "FrontAxleParams",
+    "Model",
+    "QuarterCarParams",
+    "front_axle",
+    "limit_force",
+    "quarter_car",
+    "tire_force",
+]
