@@ -1,0 +1,208 @@
+"""Turn a validated config (see :mod:`suspjax.config`) into models, roads and controllers.
+
+This is the only place that knows how config names map to library calls; the
+entry points (``simulate``, ``tune``) and notebooks call it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from suspjax import roads as road_lib
+from suspjax.controllers import faults, fuzzy, fuzzy_pd, lqr
+from suspjax.controllers.base import Controller
+from suspjax.controllers.passive import passive
+from suspjax.controllers.skyhook import SkyhookParams, skyhook
+from suspjax.models import Model, front_axle, quarter_car
+from suspjax.schema import ConfigError
+
+#: RK4's stability boundary along the imaginary axis is |λ| dt = 2.83, on the negative
+#: real axis 2.79; refuse steps that put the fastest mode beyond this fraction of it.
+RK4_STABILITY_LIMIT = 2.5
+
+
+class Scenario(NamedTuple):
+    """A named batch of roads: ``roads`` has shape ``(n_roads, 2 n_steps + 1, n_corners)``."""
+
+    name: str
+    roads: jnp.ndarray
+    step_like: bool
+    spec: dict
+
+
+class BuiltController(NamedTuple):
+    """A configured controller: the pure pair, its parameters and the config it came from."""
+
+    name: str
+    controller: Controller
+    params: Any
+    spec: dict
+
+
+def build_model(model_cfg: dict) -> tuple[Model, Any]:
+    """``(model, vehicle_params)`` from the ``model`` section."""
+    options = dict(
+        tire_liftoff=model_cfg["tire_liftoff"],
+        force_limit=model_cfg["force_limit"],
+        actuator_lag=model_cfg["actuator_lag"],
+    )
+    if model_cfg["type"] == "front_axle":
+        model = front_axle(linear=model_cfg["linear"], **options)
+    else:
+        model = quarter_car(**options)
+    overrides = {k: v for k, v in model_cfg["params"].items() if v is not None}
+    vehicle = dataclasses.replace(model.default_params(), **overrides)
+    return model, vehicle
+
+
+def check_time_step(model: Model, vehicle: Any, dt: float, path: str = "simulation.dt") -> None:
+    """Refuse a ``dt`` too large for the model's fastest mode (RK4 would diverge)."""
+    a, _, _ = model.linearise(vehicle)
+    fastest = float(np.max(np.abs(np.linalg.eigvals(np.asarray(a, dtype=np.float64)))))
+    limit = RK4_STABILITY_LIMIT / fastest
+    if dt > limit:
+        raise ConfigError(
+            path,
+            dt,
+            f"too large for this vehicle: its fastest mode is {fastest:.1f} rad/s "
+            f"({fastest / (2 * np.pi):.1f} Hz), so RK4 needs dt <= {limit:.2e} s",
+        )
+
+
+def build_scenario(spec: dict, model: Model, duration: float, dt: float, dtype) -> Scenario:
+    """Sample one scenario's roads on the simulation grid."""
+    t = road_lib.time_grid(duration, dt)
+    road = dict(spec["road"])
+    kind = road.pop("type")
+    n_wheels = model.n_corners
+    if kind == "iso8608":
+        seed, n_roads = road.pop("seed"), road.pop("n_roads")
+        if road["tracks"] != "correlated":
+            road.pop("correlation")
+        roads = road_lib.iso8608_batch(
+            jax.random.PRNGKey(seed), t, n_roads, n_wheels=n_wheels, **road
+        )
+        step_like = False
+    else:
+        fn = {
+            "step": road_lib.step,
+            "double_step": road_lib.double_step,
+            "obstacle": road_lib.obstacle,
+            "bump": road_lib.bump,
+            "sine_sweep": road_lib.sine_sweep,
+        }[kind]
+        if kind == "sine_sweep" and road["sweep_time"] is None:
+            road["sweep_time"] = duration - road["start"]
+        roads = fn(t, n_wheels=n_wheels, **road)[None]
+        step_like = kind in ("step", "double_step", "obstacle", "bump")
+    return Scenario(spec["name"], jnp.asarray(roads, dtype), step_like, spec)
+
+
+_FAULTS = {
+    "dead_left": lambda c: faults.dead_corner(c, 0),
+    "dead_right": lambda c: faults.dead_corner(c, 1),
+    "single_left": lambda c: faults.single_controller(c, 0),
+    "single_right": lambda c: faults.single_controller(c, 1),
+}
+
+
+def _given(spec: dict, *names: str) -> dict:
+    return {n: spec[n] for n in names if spec.get(n) is not None}
+
+
+def build_controller(
+    spec: dict, model: Model, vehicle: Any, dt: float, path: str = ""
+) -> BuiltController:
+    """The controller pair and parameters for one ``controllers[i]`` entry."""
+    kind = spec["type"]
+    if kind == "passive":
+        controller, params = passive(), ()
+    elif kind == "skyhook":
+        controller, params = skyhook(), SkyhookParams(jnp.asarray(spec["sky_damping"]))
+    elif kind == "fuzzy":
+        controller, params = _build_fuzzy(spec, path)
+    elif kind == "fuzzy_pd":
+        controller = fuzzy_pd.fuzzy_pd(dt=dt, n_corners=model.n_corners)
+        params = dataclasses.replace(
+            fuzzy_pd.FuzzyPDParams(),
+            **_given(spec, "psf", "dsf", "kp_min", "kp_max", "kd_min", "kd_max", "force_limit"),
+        )
+    elif kind == "lqr":
+        controller, params = lqr.state_feedback(), _lqr_params(spec, model, vehicle, path)
+    else:  # the schema refuses other types
+        raise ConfigError(f"{path}.type", kind, "unknown controller type")
+    fault = spec.get("fault", "none")
+    if fault != "none":
+        controller = _FAULTS[fault](controller)
+    return BuiltController(spec["name"], controller, params, spec)
+
+
+def _build_fuzzy(spec: dict, path: str):
+    params = fuzzy.thesis_params(spec["preset"])
+    n_inputs = len(params.centres)
+    if len(spec["inputs"]) != n_inputs:
+        raise ConfigError(
+            f"{path}.inputs", list(spec["inputs"]), f"the preset has {n_inputs} inputs"
+        )
+    changes = {}
+    if spec["output_gain"] is not None:
+        changes["output_gain"] = jnp.asarray(spec["output_gain"])
+    if spec["input_scaling"] is not None:
+        if len(spec["input_scaling"]) != n_inputs:
+            raise ConfigError(
+                f"{path}.input_scaling", list(spec["input_scaling"]), f"{n_inputs} numbers"
+            )
+        changes["input_scaling"] = jnp.asarray(spec["input_scaling"])
+    if changes:
+        params = dataclasses.replace(params, **changes)
+    try:
+        controller = fuzzy.fuzzy_controller(
+            tuple(spec["inputs"]), saturate_inputs=spec["saturate_inputs"]
+        )
+    except ValueError as err:
+        raise ConfigError(f"{path}.inputs", list(spec["inputs"]), str(err)) from None
+    return controller, params
+
+
+def _lqr_params(spec: dict, model: Model, vehicle: Any, path: str):
+    weights = spec["weights"]
+    n_x, n_u = 4 * model.n_corners, model.n_corners
+    if weights == "printed_gain":
+        return lqr.thesis_printed_gain()
+    if weights == "thesis":
+        q, r = lqr.thesis_weights(model)
+        return lqr.LQRParams(lqr.lqr_gain(model, vehicle, q, r))
+    if weights == "physical":
+        q, r, n = lqr.physical_weights(
+            model, vehicle, **_given(spec, "body_acc", "susp_travel", "tire_deflection", "force")
+        )
+        return lqr.LQRParams(lqr.lqr_gain(model, vehicle, q, r, n))
+    for key, size in (("q_diag", n_x), ("r_diag", n_u)):
+        if spec[key] is None or len(spec[key]) != size:
+            raise ConfigError(f"{path}.{key}", spec[key], f"a list of {size} numbers > 0")
+        if min(spec[key]) <= 0:
+            raise ConfigError(f"{path}.{key}", list(spec[key]), "every entry > 0")
+    q, r = jnp.diag(jnp.asarray(spec["q_diag"])), jnp.diag(jnp.asarray(spec["r_diag"]))
+    return lqr.LQRParams(lqr.lqr_gain(model, vehicle, q, r))
+
+
+def build_all(cfg: dict):
+    """Model, vehicle, scenarios and controllers of a validated simulate config."""
+    model, vehicle = build_model(cfg["model"])
+    sim = cfg["simulation"]
+    check_time_step(model, vehicle, sim["dt"])
+    dtype = jnp.float64 if sim["dtype"] == "float64" else jnp.float32
+    scenarios = [
+        build_scenario(s, model, sim["duration"], sim["dt"], dtype) for s in cfg["scenarios"]
+    ]
+    controllers = [
+        build_controller(c, model, vehicle, sim["dt"], f"controllers[{i}]")
+        for i, c in enumerate(cfg["controllers"])
+    ]
+    vehicle = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), vehicle)
+    return model, vehicle, scenarios, controllers

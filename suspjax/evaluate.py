@@ -1,0 +1,146 @@
+"""Score configured controllers on configured scenarios: the core of ``simulate``.
+
+Every controller runs on every scenario's roads in ONE batched, jit-compiled call
+(all scenarios' roads stacked along the batch axis), and is scored by the same
+metrics (:mod:`suspjax.metrics`). Results are plain Python numbers, ready for JSON.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from suspjax import metrics as metric_lib
+from suspjax.build import BuiltController, Scenario
+from suspjax.models import Model
+from suspjax.rollout import simulate_batch
+
+
+#: Metrics that only mean something on step-like roads.
+STEP_METRICS = ("settling_time", "overshoot")
+
+
+def _base_name(name: str) -> str:
+    for suffix in ("_left", "_right"):
+        if name.endswith(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
+class Divergence(NamedTuple):
+    """Where a run went non-finite (or beyond the divergence threshold)."""
+
+    controller: str
+    scenario: str
+    road: int
+    time: float
+    body_displacement: list[float]
+
+    def message(self) -> str:
+        z = ", ".join(f"{x:.3g}" for x in self.body_displacement)
+        return (
+            f"controller {self.controller!r} diverged on scenario {self.scenario!r} "
+            f"(road {self.road}) at t = {self.time:.4f} s; body displacement just before: [{z}] m"
+        )
+
+
+class Evaluation(NamedTuple):
+    """``metrics``: controller -> scenario -> metric -> number (mean over the scenario's
+    roads); ``samples``: scenario -> controller -> outputs of the scenario's first road;
+    ``time``: sample times; ``divergences``: every diverged run."""
+
+    metrics: dict[str, dict[str, dict[str, float]]]
+    samples: dict[str, dict[str, dict[str, np.ndarray]]]
+    time: np.ndarray
+    divergences: list[Divergence]
+
+
+def _runner(model: Model, controller, dt: float, travel_limit: float, skip: float):
+    def run(vehicle, params, roads):
+        result = simulate_batch(model, vehicle, controller, params, roads, dt)
+        scores = metric_lib.metrics_batch(
+            result,
+            model=model,
+            vehicle=vehicle,
+            dt=dt,
+            travel_limit=travel_limit,
+            step_like=True,
+            skip=skip,
+        )
+        return result, scores
+
+    return jax.jit(run)
+
+
+def evaluate(
+    model: Model,
+    vehicle: Any,
+    controllers: list[BuiltController],
+    scenarios: list[Scenario],
+    dt: float,
+    *,
+    travel_limit: float = 0.1,
+    skip: float = 0.0,
+) -> Evaluation:
+    """Simulate and score every controller on every scenario (see the module docstring)."""
+    roads = jnp.concatenate([s.roads for s in scenarios], axis=0)
+    bounds = np.cumsum([0] + [s.roads.shape[0] for s in scenarios])
+    metrics: dict = {}
+    samples: dict = {s.name: {} for s in scenarios}
+    divergences: list[Divergence] = []
+    time = None
+    for built in controllers:
+        run = _runner(model, built.controller, dt, travel_limit, skip)
+        result, scores = run(vehicle, built.params, roads)
+        time = np.asarray(result.time[0])
+        diverged = np.asarray(result.diverged)
+        steps = np.asarray(result.divergence_step)
+        body = np.asarray(result.outputs["body_displacement"])
+        per_scenario = {}
+        for k, scenario in enumerate(scenarios):
+            lo, hi = bounds[k], bounds[k + 1]
+            bad = np.flatnonzero(diverged[lo:hi])
+            if bad.size:
+                i = int(bad[0]) + lo
+                step = int(steps[i])
+                last = max(step - 1, 0)
+                state = [float(x) for x in body[i, last]]
+                div = Divergence(built.name, scenario.name, i - lo, step * dt, state)
+                divergences.append(div)
+                per_scenario[scenario.name] = {
+                    "diverged": True,
+                    "divergence_time": step * dt,
+                    "diverged_roads": int(bad.size),
+                }
+                continue
+            names = [n for n in scores if scenario.step_like or _base_name(n) not in STEP_METRICS]
+            per_scenario[scenario.name] = {
+                n: float(np.mean(np.asarray(scores[n])[lo:hi])) for n in names
+            }
+            samples[scenario.name][built.name] = jax.tree_util.tree_map(
+                lambda x, lo=lo: np.asarray(x[lo]), result.outputs
+            )
+        metrics[built.name] = per_scenario
+    return Evaluation(metrics, samples, time, divergences)
+
+
+def metrics_table(metrics: dict, columns: tuple[str, ...]) -> str:
+    """A fixed-width text table: one row per (scenario, controller), selected metrics."""
+    widths = [max(len(c) + 2, 12) for c in columns]
+    head = f"{'scenario':<18} {'controller':<22}" + "".join(
+        f"{c:>{w}}" for c, w in zip(columns, widths, strict=True)
+    )
+    lines = [head, "-" * len(head)]
+    scenarios = list(next(iter(metrics.values())))
+    for scenario in scenarios:
+        for name, per in metrics.items():
+            row = per[scenario]
+            if row.get("diverged"):
+                cells = f"  DIVERGED at t = {row['divergence_time']:.3f} s"
+            else:
+                cells = "".join(f"{row[c]:>16.4g}" if c in row else f"{'-':>16}" for c in columns)
+            lines.append(f"{scenario:<18} {name:<22}" + cells)
+    return "\n".join(lines)

@@ -1,0 +1,229 @@
+"""Unconstrained parameterisations of every tunable controller family.
+
+A :class:`Tunable` maps a dict of unconstrained arrays (what the optimiser moves) to
+``(vehicle, controller_params)``. Constraints hold by construction: membership
+centres stay ordered (first centre plus a cumulative sum of positive gaps), widths,
+gains, scalings, stiffnesses and LQR weights stay positive (``exp`` of the raw value),
+and each raw value is scaled so that one unit of it is a comparable relative change
+(Adam's steps are about the learning rate per coordinate, whatever the units).
+
+Only the names the config lists as ``free`` are optimised; the others stay at the
+seed value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from suspjax.controllers import fuzzy, lqr
+from suspjax.controllers.skyhook import SkyhookParams
+from suspjax.models import Model
+
+
+class Tunable(NamedTuple):
+    """What the tuner needs to optimise one controller.
+
+    Attributes:
+        raw: the seed point, ``{name: array}`` (all tunable groups).
+        free: the names in ``raw`` the optimiser may move.
+        to_params: ``(raw, vehicle) -> (vehicle, controller_params)``, differentiable.
+        groups: every group name this family offers (for config validation and docs).
+    """
+
+    raw: dict[str, jnp.ndarray]
+    free: tuple[str, ...]
+    to_params: Callable[[dict, Any], tuple[Any, Any]]
+    groups: tuple[str, ...]
+
+
+FAMILY_GROUPS = {
+    "fuzzy": ("centres", "widths", "rule_outputs", "output_gain", "input_scaling"),
+    "passive": ("spring_stiffness", "damping"),
+    "skyhook": ("sky_damping", "spring_stiffness", "damping"),
+    "lqr": ("weights",),
+    "fuzzy_pd": ("scaling", "gain_ranges"),
+}
+
+
+def _softplus_inv(y):
+    return jnp.log(jnp.expm1(y))
+
+
+def _vehicle_rates(vehicle) -> tuple[list[str], list[str]]:
+    names = [f.name for f in dataclasses.fields(vehicle)]
+    springs = [n for n in names if n.startswith("spring_stiffness")]
+    dampers = [n for n in names if n.startswith("damping")]
+    return springs, dampers
+
+
+def _scale_vehicle(vehicle, raw):
+    """Scale every spring (damper) rate by ``exp(raw[...])``: left and right together."""
+    springs, dampers = _vehicle_rates(vehicle)
+    changes = {}
+    if "spring_stiffness" in raw:
+        changes.update({n: getattr(vehicle, n) * jnp.exp(raw["spring_stiffness"]) for n in springs})
+    if "damping" in raw:
+        changes.update({n: getattr(vehicle, n) * jnp.exp(raw["damping"]) for n in dampers})
+    return dataclasses.replace(vehicle, **changes) if changes else vehicle
+
+
+def passive_tunable(free: tuple[str, ...]) -> Tunable:
+    """Passive spring and damper rates, as log-ratios to the seed values."""
+    raw = {"spring_stiffness": jnp.zeros(()), "damping": jnp.zeros(())}
+
+    def to_params(r, vehicle):
+        return _scale_vehicle(vehicle, r), ()
+
+    return Tunable(raw, free, to_params, FAMILY_GROUPS["passive"])
+
+
+def skyhook_tunable(params: SkyhookParams, free: tuple[str, ...]) -> Tunable:
+    """Skyhook gain (log-ratio to the seed) and, optionally, the passive rates."""
+    seed = jnp.maximum(jnp.asarray(params.sky_damping, jnp.float32), 1.0)
+    raw = {
+        "sky_damping": jnp.zeros(()),
+        "spring_stiffness": jnp.zeros(()),
+        "damping": jnp.zeros(()),
+    }
+
+    def to_params(r, vehicle):
+        return _scale_vehicle(vehicle, r), SkyhookParams(seed * jnp.exp(r["sky_damping"]))
+
+    return Tunable(raw, free, to_params, FAMILY_GROUPS["skyhook"])
+
+
+def fuzzy_tunable(params: fuzzy.FuzzyParams, free: tuple[str, ...]) -> Tunable:
+    """Every fuzzy parameter: ordered centres, positive widths, rule outputs, gain, scalings.
+
+    Centres of input ``i``: ``c_0 = span_i * first`` and ``c_j = c_{j-1} + span_i *
+    softplus(gap_j)`` with ``span_i`` the seed universe's width; widths ``σ_seed *
+    exp(raw)``; rule outputs in units of the seed's largest |output|; gain and input
+    scalings as log-ratios.
+    """
+    spans = [float(np.ptp(np.asarray(c))) or 1.0 for c in params.centres]
+    out_scale = float(np.max(np.abs(np.asarray(params.rule_outputs)))) or 1.0
+    raw = {
+        "centres": tuple(
+            jnp.concatenate([c[:1] / s, _softplus_inv(jnp.maximum(jnp.diff(c) / s, 1e-6))])
+            for c, s in zip(params.centres, spans, strict=True)
+        ),
+        "widths": tuple(jnp.zeros_like(w) for w in params.widths),
+        "rule_outputs": jnp.asarray(params.rule_outputs) / out_scale,
+        "output_gain": jnp.zeros(()),
+        "input_scaling": jnp.zeros_like(jnp.asarray(params.input_scaling)),
+    }
+    seed = params
+
+    def to_params(r, vehicle):
+        centres = tuple(
+            s * jnp.concatenate([g[:1], g[:1] + jnp.cumsum(jax.nn.softplus(g[1:]))])
+            for g, s in zip(r["centres"], spans, strict=True)
+        )
+        widths = tuple(w0 * jnp.exp(w) for w0, w in zip(seed.widths, r["widths"], strict=True))
+        return vehicle, fuzzy.FuzzyParams(
+            centres=centres,
+            widths=widths,
+            rule_outputs=out_scale * r["rule_outputs"],
+            output_gain=seed.output_gain * jnp.exp(r["output_gain"]),
+            input_scaling=seed.input_scaling * jnp.exp(r["input_scaling"]),
+        )
+
+    return Tunable(raw, free, to_params, FAMILY_GROUPS["fuzzy"])
+
+
+def lqr_tunable(model: Model, spec: dict, free: tuple[str, ...]) -> Tunable:
+    """LQR weights through the differentiable Riccati solution.
+
+    ``weights: physical`` tunes the four acceptable-RMS scales (log-ratios); other presets
+    tune the log-diagonals of Q and R.
+    """
+    n_x, n_u = 4 * model.n_corners, model.n_corners
+    if spec["weights"] == "physical":
+        names = ("body_acc", "susp_travel", "tire_deflection", "force")
+        seed = {n: spec[n] for n in names if spec.get(n) is not None}
+        raw = {"weights": jnp.zeros((len(names),))}
+
+        def to_params(r, vehicle):
+            base = lqr.physical_weights(model, vehicle, **seed)
+            del base
+            defaults = lqr.physical_defaults(model, vehicle) | seed
+            scales = {n: defaults[n] * jnp.exp(r["weights"][i]) for i, n in enumerate(names)}
+            q, rr, nn = lqr.physical_weights(model, vehicle, **scales)
+            return vehicle, lqr.LQRParams(lqr.lqr_gain(model, vehicle, q, rr, nn))
+
+    else:
+        if spec["weights"] == "user":
+            q0, r0 = jnp.asarray(spec["q_diag"]), jnp.asarray(spec["r_diag"])
+        else:
+            q_mat, r_mat = lqr.thesis_weights(model)
+            q0, r0 = jnp.diag(q_mat), jnp.diag(r_mat)
+        raw = {"weights": jnp.zeros((n_x + n_u,))}
+
+        def to_params(r, vehicle):
+            w = r["weights"]
+            q = jnp.diag(q0 * jnp.exp(w[:n_x]))
+            rr = jnp.diag(r0 * jnp.exp(w[n_x:]))
+            return vehicle, lqr.LQRParams(lqr.lqr_gain(model, vehicle, q, rr))
+
+    return Tunable(raw, free, to_params, FAMILY_GROUPS["lqr"])
+
+
+def fuzzy_pd_tunable(params, free: tuple[str, ...]) -> Tunable:
+    """Fuzzy PD scaling factors (log-ratios) and gain ranges.
+
+    Each range is ``[lo, lo + span]``: ``lo = max(lo_seed + ref * raw, 0)`` with ``ref`` the
+    seed's upper end, and ``span = span_seed * exp(raw)``; the seed point maps exactly to
+    the seed values.
+    """
+    kp_ref, kd_ref = float(params.kp_max), float(params.kd_max)
+    kp_span = float(params.kp_max - params.kp_min)
+    kd_span = float(params.kd_max - params.kd_min)
+    raw = {"scaling": jnp.zeros((2,)), "gain_ranges": jnp.zeros((4,))}
+
+    def to_params(r, vehicle):
+        s, g = jnp.exp(r["scaling"]), r["gain_ranges"]
+        kp_min = jnp.maximum(params.kp_min + kp_ref * g[0], 0.0)
+        kd_min = jnp.maximum(params.kd_min + kd_ref * g[2], 0.0)
+        return vehicle, dataclasses.replace(
+            params,
+            psf=params.psf * s[0],
+            dsf=params.dsf * s[1],
+            kp_min=kp_min,
+            kp_max=kp_min + kp_span * jnp.exp(g[1]),
+            kd_min=kd_min,
+            kd_max=kd_min + kd_span * jnp.exp(g[3]),
+        )
+
+    return Tunable(raw, free, to_params, FAMILY_GROUPS["fuzzy_pd"])
+
+
+def make_tunable(spec: dict, params: Any, model: Model, free: tuple[str, ...]) -> Tunable:
+    """The :class:`Tunable` for a validated ``controllers[i]`` entry and its seed params."""
+    kind = spec["type"]
+    if kind == "passive":
+        return passive_tunable(free)
+    if kind == "skyhook":
+        return skyhook_tunable(params, free)
+    if kind == "fuzzy":
+        return fuzzy_tunable(params, free)
+    if kind == "lqr":
+        return lqr_tunable(model, spec, free)
+    if kind == "fuzzy_pd":
+        return fuzzy_pd_tunable(params, free)
+    raise ValueError(f"controller type {kind!r} cannot be tuned")
+
+
+def split(raw: dict, free: tuple[str, ...]) -> tuple[dict, dict]:
+    """``(free part, fixed part)`` of a raw dict."""
+    return {k: v for k, v in raw.items() if k in free}, {
+        k: v for k, v in raw.items() if k not in free
+    }
+
+
+__all__ = ["FAMILY_GROUPS", "Tunable", "make_tunable", "split"]

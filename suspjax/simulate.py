@@ -1,0 +1,96 @@
+"""``python -m suspjax.simulate CONFIG [--out DIR]``: simulate and score, no tuning.
+
+Runs every configured controller on every configured scenario (one batched call per
+controller), prints a table, and writes into DIR:
+
+* ``metrics.json`` — controller -> scenario -> metric -> number (mean over the
+  scenario's roads; see ``docs/METRICS.md``); a diverged run is recorded as
+  ``{"diverged": true, "divergence_time": t}`` and reported on stderr;
+* ``<scenario>.png`` — one time-response figure per scenario, controllers overlaid;
+* ``config.json`` — the validated config with every default filled in.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from suspjax._cli import EXIT_DIVERGED, enable_dtype, run_main
+from suspjax.config import load_config, read_yaml
+from suspjax.io import save_figure, write_json
+
+TABLE_COLUMNS = {
+    "front_axle": (
+        "rms_body_acc_wk_left",
+        "peak_body_acc_left",
+        "max_susp_travel_left",
+        "rms_roll",
+        "peak_force_left",
+        "settling_time_left",
+    ),
+    "quarter_car": (
+        "rms_body_acc_wk",
+        "peak_body_acc",
+        "max_susp_travel",
+        "rms_tire_load_ratio",
+        "peak_force",
+        "overshoot",
+        "settling_time",
+    ),
+}
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(prog="python -m suspjax.simulate", description=__doc__)
+    parser.add_argument("config", help="YAML config (see docs/CONFIG.md)")
+    parser.add_argument("--out", default=None, help="output folder (default: out/<config name>)")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+
+    def body() -> int:
+        data = read_yaml(args.config)
+        cfg = load_config(data)
+        enable_dtype(cfg["simulation"]["dtype"])
+        # Imports that touch JAX arrays come after the dtype switch.
+        from suspjax.build import build_all
+        from suspjax.evaluate import evaluate, metrics_table
+        from suspjax.plots import time_response_figure
+
+        out = Path(args.out) if args.out else Path("out") / Path(args.config).stem
+        model, vehicle, scenarios, controllers = build_all(cfg)
+        sim = cfg["simulation"]
+        result = evaluate(
+            model,
+            vehicle,
+            controllers,
+            scenarios,
+            sim["dt"],
+            travel_limit=sim["travel_limit"],
+            skip=sim["metrics_skip"],
+        )
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "config.json", cfg)
+        write_json(out / "metrics.json", result.metrics)
+        if cfg["figures"]:
+            for scenario, by_controller in result.samples.items():
+                if by_controller:
+                    fig = time_response_figure(
+                        scenario, result.time, by_controller, model.corner_names
+                    )
+                    save_figure(fig, out / f"{scenario}.png")
+        print(metrics_table(result.metrics, TABLE_COLUMNS[model.name]))
+        print(f"\nwrote {out}/metrics.json" + (" and figures" if cfg["figures"] else ""))
+        for div in result.divergences:
+            print("diverged: " + div.message(), file=sys.stderr)
+        return EXIT_DIVERGED if result.divergences else 0
+
+    return run_main(body, args.debug)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
