@@ -281,7 +281,7 @@ ROAD = Variant(
                     0.5,
                     minimum=0.0,
                     maximum=1.0,
-                    doc="left/right correlation coefficient ρ when tracks: correlated (coherence ρ²)",
+                    doc="left/right correlation coefficient ρ, tracks: correlated (coherence ρ²)",
                 ),
                 Key("fade_in", "float", 0.5, unit="s", minimum=0.0, doc="smooth start of the road"),
             ),

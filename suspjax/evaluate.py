@@ -18,7 +18,6 @@ from suspjax.build import BuiltController, Scenario
 from suspjax.models import Model
 from suspjax.rollout import simulate_batch
 
-
 #: Metrics that only mean something on step-like roads.
 STEP_METRICS = ("settling_time", "overshoot")
 
@@ -28,6 +27,18 @@ def _base_name(name: str) -> str:
         if name.endswith(suffix):
             return name[: -len(suffix)]
     return name
+
+
+def _overshoot_not_applicable(model: Model, road) -> set[str]:
+    """Overshoot keys of corners whose final road height is inside the settling band
+    (e.g. the unstepped side of a one-sided step, or any bump): omitted, not reported as 0."""
+    road = np.asarray(road)
+    band = metric_lib.SETTLING_BAND * np.max(np.abs(road))
+    return {
+        f"overshoot_{c}" if c else "overshoot"
+        for c, final in zip(model.corner_names, road[-1], strict=True)
+        if abs(final) <= band
+    }
 
 
 class Divergence(NamedTuple):
@@ -117,6 +128,8 @@ def evaluate(
                 }
                 continue
             names = [n for n in scores if scenario.step_like or _base_name(n) not in STEP_METRICS]
+            if scenario.step_like:
+                names = [n for n in names if n not in _overshoot_not_applicable(model, roads[lo])]
             per_scenario[scenario.name] = {
                 n: float(np.mean(np.asarray(scores[n])[lo:hi])) for n in names
             }

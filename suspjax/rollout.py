@@ -136,7 +136,7 @@ def simulate_batch(
     batch_vehicles: bool = False,
     checkpoint: bool = False,
 ) -> SimResult:
-    """:func:`simulate` vmapped over a leading axis of roads ``(n_roads, 2 n_steps + 1, n_corners)``.
+    """:func:`simulate` vmapped over roads of shape ``(n_roads, 2 n_steps + 1, n_corners)``.
 
     With ``batch_params`` (``batch_vehicles``) the controller (vehicle) parameter pytree
     carries the same leading axis, one parameter set per road.
