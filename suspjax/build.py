@@ -36,12 +36,17 @@ class Scenario(NamedTuple):
 
 
 class BuiltController(NamedTuple):
-    """A configured controller: the pure pair, its parameters and the config it came from."""
+    """A configured controller: the pure pair, its parameters and the config it came from.
+
+    ``vehicle`` overrides the configured vehicle for this controller (a tuned passive
+    suspension changes spring and damper rates); ``None`` uses the configured one.
+    """
 
     name: str
     controller: Controller
     params: Any
     spec: dict
+    vehicle: Any = None
 
 
 def build_model(model_cfg: dict) -> tuple[Model, Any]:
@@ -173,22 +178,23 @@ def _lqr_params(spec: dict, model: Model, vehicle: Any, path: str):
     weights = spec["weights"]
     n_x, n_u = 4 * model.n_corners, model.n_corners
     if weights == "printed_gain":
-        return lqr.thesis_printed_gain()
+        return lqr.LQRParams(lqr.thesis_printed_gain())
     if weights == "thesis":
-        q, r = lqr.thesis_weights(model)
-        return lqr.LQRParams(lqr.lqr_gain(model, vehicle, q, r))
-    if weights == "physical":
-        q, r, n = lqr.physical_weights(
+        w = lqr.thesis_weights(model)
+    elif weights == "physical":
+        w = lqr.physical_weights(
             model, vehicle, **_given(spec, "body_acc", "susp_travel", "tire_deflection", "force")
         )
-        return lqr.LQRParams(lqr.lqr_gain(model, vehicle, q, r, n))
-    for key, size in (("q_diag", n_x), ("r_diag", n_u)):
-        if spec[key] is None or len(spec[key]) != size:
-            raise ConfigError(f"{path}.{key}", spec[key], f"a list of {size} numbers > 0")
-        if min(spec[key]) <= 0:
-            raise ConfigError(f"{path}.{key}", list(spec[key]), "every entry > 0")
-    q, r = jnp.diag(jnp.asarray(spec["q_diag"])), jnp.diag(jnp.asarray(spec["r_diag"]))
-    return lqr.LQRParams(lqr.lqr_gain(model, vehicle, q, r))
+    else:
+        for key, size in (("q_diag", n_x), ("r_diag", n_u)):
+            if spec[key] is None or len(spec[key]) != size:
+                raise ConfigError(f"{path}.{key}", spec[key], f"a list of {size} numbers > 0")
+            if min(spec[key]) <= 0:
+                raise ConfigError(f"{path}.{key}", list(spec[key]), "every entry > 0")
+        w = lqr.LQRWeights(
+            jnp.diag(jnp.asarray(spec["q_diag"])), jnp.diag(jnp.asarray(spec["r_diag"])), None
+        )
+    return lqr.LQRParams(lqr.lqr_gain(model, vehicle, *w))
 
 
 def build_all(cfg: dict):

@@ -659,6 +659,13 @@ def _check_tuning(cfg: dict) -> None:
                 item["controller"],
                 "tune the healthy controller; faults are evaluated, not tuned",
             )
+        if spec["type"] == "lqr" and spec["weights"] == "printed_gain":
+            raise ConfigError(
+                f"{path}.controller",
+                item["controller"],
+                "the printed thesis gain has no weights to tune; use "
+                "weights: thesis, physical or user",
+            )
         if item["free"] is not None:
             for j, g in enumerate(item["free"]):
                 if g not in groups:

@@ -15,6 +15,7 @@ import numpy as np
 
 from suspjax import metrics as metric_lib
 from suspjax.build import BuiltController, Scenario
+from suspjax.cost import CostSpec, cost_terms
 from suspjax.models import Model
 from suspjax.rollout import simulate_batch
 
@@ -69,7 +70,7 @@ class Evaluation(NamedTuple):
     divergences: list[Divergence]
 
 
-def _runner(model: Model, controller, dt: float, travel_limit: float, skip: float):
+def _runner(model: Model, controller, dt: float, travel_limit: float, skip: float, cost):
     def run(vehicle, params, roads):
         result = simulate_batch(model, vehicle, controller, params, roads, dt)
         scores = metric_lib.metrics_batch(
@@ -81,6 +82,10 @@ def _runner(model: Model, controller, dt: float, travel_limit: float, skip: floa
             step_like=True,
             skip=skip,
         )
+        if cost is not None:
+            static = model.static_tire_load(vehicle)
+            terms = jax.vmap(lambda o: cost_terms(o, static, dt, cost))(result.outputs)
+            scores = {**scores, "cost": terms["total"]}
         return result, scores
 
     return jax.jit(run)
@@ -95,8 +100,13 @@ def evaluate(
     *,
     travel_limit: float = 0.1,
     skip: float = 0.0,
+    cost: CostSpec | None = None,
 ) -> Evaluation:
-    """Simulate and score every controller on every scenario (see the module docstring)."""
+    """Simulate and score every controller on every scenario (see the module docstring).
+
+    With ``cost`` each scenario also gets the tuning cost (:mod:`suspjax.cost`) under
+    ``"cost"``, so tuned and seed controllers are compared on the objective itself.
+    """
     roads = jnp.concatenate([s.roads for s in scenarios], axis=0)
     bounds = np.cumsum([0] + [s.roads.shape[0] for s in scenarios])
     metrics: dict = {}
@@ -104,8 +114,9 @@ def evaluate(
     divergences: list[Divergence] = []
     time = None
     for built in controllers:
-        run = _runner(model, built.controller, dt, travel_limit, skip)
-        result, scores = run(vehicle, built.params, roads)
+        run = _runner(model, built.controller, dt, travel_limit, skip, cost)
+        own_vehicle = vehicle if built.vehicle is None else built.vehicle
+        result, scores = run(own_vehicle, built.params, roads)
         time = np.asarray(result.time[0])
         diverged = np.asarray(result.diverged)
         steps = np.asarray(result.divergence_step)

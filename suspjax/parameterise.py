@@ -14,6 +14,7 @@ seed value.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -41,6 +42,12 @@ class Tunable(NamedTuple):
     to_params: Callable[[dict, Any], tuple[Any, Any]]
     groups: tuple[str, ...]
 
+
+#: A raw rule output of 1 is this fraction of the seed's largest |rule output|.
+RULE_OUTPUT_UNIT = 0.05
+#: A raw centre (or gap) of 1 is this fraction of the seed universe's width: moving the
+#: middle set off zero is a constant force offset, to which the cost is very sensitive.
+CENTRE_UNIT = 0.02
 
 FAMILY_GROUPS = {
     "fuzzy": ("centres", "widths", "rule_outputs", "output_gain", "input_scaling"),
@@ -102,12 +109,14 @@ def fuzzy_tunable(params: fuzzy.FuzzyParams, free: tuple[str, ...]) -> Tunable:
     """Every fuzzy parameter: ordered centres, positive widths, rule outputs, gain, scalings.
 
     Centres of input ``i``: ``c_0 = span_i * first`` and ``c_j = c_{j-1} + span_i *
-    softplus(gap_j)`` with ``span_i`` the seed universe's width; widths ``σ_seed *
-    exp(raw)``; rule outputs in units of the seed's largest |output|; gain and input
-    scalings as log-ratios.
+    softplus(gap_j)`` with ``span_i`` :data:`CENTRE_UNIT` times the seed universe's width; widths ``σ_seed *
+    exp(raw)``; rule outputs in units of :data:`RULE_OUTPUT_UNIT` times the seed's largest
+    |output|; gain and input scalings as log-ratios.
     """
-    spans = [float(np.ptp(np.asarray(c))) or 1.0 for c in params.centres]
-    out_scale = float(np.max(np.abs(np.asarray(params.rule_outputs)))) or 1.0
+    spans = [CENTRE_UNIT * (float(np.ptp(np.asarray(c))) or 1.0) for c in params.centres]
+    # One raw unit of a rule output is 5 % of the largest seed output: a rule output is a
+    # force offset (times the gain), and the cost is steep in it.
+    out_scale = RULE_OUTPUT_UNIT * (float(np.max(np.abs(np.asarray(params.rule_outputs)))) or 1.0)
     raw = {
         "centres": tuple(
             jnp.concatenate([c[:1] / s, _softplus_inv(jnp.maximum(jnp.diff(c) / s, 1e-6))])
@@ -140,30 +149,32 @@ def fuzzy_tunable(params: fuzzy.FuzzyParams, free: tuple[str, ...]) -> Tunable:
 def lqr_tunable(model: Model, spec: dict, free: tuple[str, ...]) -> Tunable:
     """LQR weights through the differentiable Riccati solution.
 
-    ``weights: physical`` tunes the four acceptable-RMS scales (log-ratios); other presets
-    tune the log-diagonals of Q and R.
+    ``weights: physical`` tunes the four acceptable-RMS scales (log-ratios to the seed);
+    ``thesis`` and ``user`` tune the log-diagonals of Q and R. ``printed_gain`` is a fixed
+    gain with no weights behind it and cannot be tuned.
     """
-    n_x, n_u = 4 * model.n_corners, model.n_corners
+    n_x = 4 * model.n_corners
+    if spec["weights"] == "printed_gain":
+        raise ValueError("the printed thesis gain has no weights to tune")
     if spec["weights"] == "physical":
         names = ("body_acc", "susp_travel", "tire_deflection", "force")
-        seed = {n: spec[n] for n in names if spec.get(n) is not None}
+        signature = inspect.signature(lqr.physical_weights).parameters
+        defaults = {n: signature[n].default for n in names}
+        seed = {n: spec[n] if spec.get(n) is not None else defaults[n] for n in names}
         raw = {"weights": jnp.zeros((len(names),))}
 
         def to_params(r, vehicle):
-            base = lqr.physical_weights(model, vehicle, **seed)
-            del base
-            defaults = lqr.physical_defaults(model, vehicle) | seed
-            scales = {n: defaults[n] * jnp.exp(r["weights"][i]) for i, n in enumerate(names)}
-            q, rr, nn = lqr.physical_weights(model, vehicle, **scales)
-            return vehicle, lqr.LQRParams(lqr.lqr_gain(model, vehicle, q, rr, nn))
+            scales = {n: seed[n] * jnp.exp(r["weights"][i]) for i, n in enumerate(names)}
+            w = lqr.physical_weights(model, vehicle, **scales)
+            return vehicle, lqr.LQRParams(lqr.lqr_gain(model, vehicle, *w))
 
     else:
         if spec["weights"] == "user":
             q0, r0 = jnp.asarray(spec["q_diag"]), jnp.asarray(spec["r_diag"])
         else:
-            q_mat, r_mat = lqr.thesis_weights(model)
-            q0, r0 = jnp.diag(q_mat), jnp.diag(r_mat)
-        raw = {"weights": jnp.zeros((n_x + n_u,))}
+            w0 = lqr.thesis_weights(model)
+            q0, r0 = jnp.diag(w0.Q), jnp.diag(w0.R)
+        raw = {"weights": jnp.zeros((n_x + model.n_corners,))}
 
         def to_params(r, vehicle):
             w = r["weights"]

@@ -85,10 +85,9 @@ class TuneResult(NamedTuple):
     stopped: str
 
 
-def make_loss(
-    model, controller, tunable: Tunable, fixed: dict, vehicle, dt: float, cost: CostSpec
-) -> Callable:
-    """``loss(free_raw, roads) -> (cost, terms)`` for a batch of roads."""
+def make_loss(model, controller, tunable: Tunable, vehicle, dt: float, cost: CostSpec) -> Callable:
+    """``loss(free_raw, roads) -> (cost, terms)`` for a batch of roads (fixed part held)."""
+    _, fixed = split(tunable.raw, tunable.free)
     static = model.static_tire_load(vehicle)
 
     def loss(free_raw, roads):

@@ -20,13 +20,14 @@ def _with(path, value):
     node = cfg
     *parents, last = path
     for p in parents:
-        node = node[p]
+        node = node.setdefault(p, {}) if isinstance(node, dict) else node[p]
     node[last] = value
     return cfg
 
 
 BAD = [
-    (("model", "sprung_mas"), 500.0, "model.sprung_mas", "did you mean"),
+    (("model", "lineer"), True, "model.lineer", "did you mean 'linear'"),
+    (("model", "params", "sprung_mas"), 500.0, "model.params.sprung_mas", "'sprung_mass'"),
     (("model", "params", "sprung_mass"), -575.0, "model.params.sprung_mass", "> 0"),
     (("model", "params", "sprung_mass"), "heavy", "model.params.sprung_mass", "a number"),
     (("model", "params", "tire_stiffness"), 1.0e5, "model.params.tire_stiffness", "front_axle"),

@@ -151,11 +151,16 @@ def _central_difference(f, x, direction, h):
 
 @pytest.fixture(scope="module")
 def care_problem():
-    """Front-axle problem with a cross term, a smooth scalar of X and one of K."""
+    """Front-axle problem with a cross term; a smooth scalar of X and one of K, jitted.
+
+    Returns, per scalar, ``(value, gradients, jvp)``: the jitted function, its reverse-mode
+    gradients with respect to all five arguments, and a jitted forward-mode ``jvp``.
+    """
     model = front_axle()
     vehicle = model.default_params()
     a, b, _ = model.linearise(vehicle)
     q, r, n = lqr.physical_weights(model, vehicle)
+    args = (a, b, q, r, n)
     rng = np.random.default_rng(3)
     weight_x = jnp.asarray(rng.normal(size=(8, 8)))
     weight_k = jnp.asarray(rng.normal(size=(2, 8)))
@@ -169,33 +174,34 @@ def care_problem():
         k = jnp.linalg.solve(r, b.T @ x + n.T)
         return jnp.sum(weight_k * k) + jnp.sum(k**2) * 1e-6
 
-    return (a, b, q, r, n), of_x, of_k, rng
+    scalars = {}
+    for name, f in (("of_x", of_x), ("of_k", of_k)):
+        grads = jax.jit(jax.grad(f, argnums=(0, 1, 2, 3, 4)))(*args)
+        jvp = jax.jit(lambda primals, tangents, f=f: jax.jvp(f, primals, tangents)[1])
+        scalars[name] = (jax.jit(f), grads, jvp)
+    return args, scalars, rng
 
 
 @pytest.mark.parametrize("which", ["of_x", "of_k"])
 @pytest.mark.parametrize("argnum, name", [(0, "A"), (1, "B"), (2, "Q"), (3, "R"), (4, "N")])
 def test_gradients_against_finite_differences(care_problem, which, argnum, name):
-    args, of_x, of_k, rng = care_problem
-    f = of_x if which == "of_x" else of_k
-    grad = jax.grad(f, argnums=argnum)(*args)
+    args, scalars, rng = care_problem
+    f, grads, jvp = scalars[which]
     arg = args[argnum]
     # Relative perturbation of every entry (structural zeros get a small absolute one).
-    direction = jnp.asarray(rng.normal(size=arg.shape)) * (
-        jnp.abs(arg) + 1e-3 * jnp.abs(arg).max()
-    )
+    direction = jnp.asarray(rng.normal(size=arg.shape)) * (jnp.abs(arg) + 1e-3 * jnp.abs(arg).max())
     if name in ("Q", "R"):
         direction = 0.5 * (direction + direction.T)
 
     def along(v):
         return f(*(v if i == argnum else w for i, w in enumerate(args)))
 
-    h = 1e-6
-    fd = _central_difference(along, arg, direction, h)
-    analytic = jnp.sum(grad * direction)
+    fd = _central_difference(along, arg, direction, 1e-6)
+    analytic = jnp.sum(grads[argnum] * direction)
     np.testing.assert_allclose(float(analytic), float(fd), rtol=2e-6, atol=1e-9 * abs(float(fd)))
     # Forward mode agrees with reverse mode.
-    _, tangent = jax.jvp(along, (arg,), (direction,))
-    np.testing.assert_allclose(float(tangent), float(analytic), rtol=1e-9)
+    tangents = tuple(direction if i == argnum else jnp.zeros_like(w) for i, w in enumerate(args))
+    np.testing.assert_allclose(float(jvp(args, tangents)), float(analytic), rtol=1e-9)
 
 
 def test_gradient_of_gain_wrt_weights_through_lqr_gain():
@@ -212,7 +218,8 @@ def test_gradient_of_gain_wrt_weights_through_lqr_gain():
         return jnp.sum(k * jnp.array([[1e-3, 1e-3, 1e-4, 1e-3]]))
 
     x0 = jnp.log(jnp.array([1.0, 0.03, 0.006]))
-    grad = jax.grad(objective)(x0)
+    grad = jax.jit(jax.grad(objective))(x0)
+    objective = jax.jit(objective)
     for i in range(3):
         e = jnp.zeros(3).at[i].set(1.0)
         fd = _central_difference(objective, x0, e, 1e-5)
@@ -227,7 +234,7 @@ def test_second_derivative_is_finite():
     def f(log_r):
         return jnp.sum(lqr.lqr_gain(model, vehicle, q, jnp.exp(log_r) * r) ** 2)
 
-    hess = jax.hessian(f)(jnp.asarray(0.0))
+    hess = jax.jit(jax.hessian(f))(jnp.asarray(0.0))
     assert np.isfinite(float(hess))
 
 
@@ -440,7 +447,8 @@ def test_float32_closed_loop_and_vmap_over_weights():
     model = quarter_car()
     vehicle = model.default_params()
     q, r, _ = lqr.thesis_weights(model)
-    gains = jax.vmap(lambda s: lqr.lqr_gain(model, vehicle, q, s * r))(jnp.array([1.0, 1e-6, 1e-8]))
+    design = jax.jit(jax.vmap(lambda s: lqr.lqr_gain(model, vehicle, q, s * r)))
+    gains = design(jnp.array([1.0, 1e-6, 1e-8]))
     for gain in gains:
         assert _max_real(model, vehicle, gain) < 0.0
     road = _ramp_road(1, jnp.float32)

@@ -207,11 +207,13 @@ def physical_weights(
     The weights are differentiable with respect to the scales and the vehicle parameters.
 
     Defaults (1 m/s², 3 cm, 6 mm — about a third of the static tire deflection — and
-    1 kN): with white road velocity (an ISO 8608 road), the RMS body acceleration is about
-    32 % below passive on the quarter car at equal suspension travel (tire deflection
-    +21 %), and about 19 % below passive on the front axle with 20 % less travel and the
-    same tire deflection. Gains are of order 1-7 kN/m and 1-2 kN·s/m on the body velocity
-    (a skyhook-like term).
+    1 kN): with white road velocity (an ISO 8608 road; independent left and right tracks
+    on the front axle), the stationary RMS body acceleration is about 32 % below passive on
+    the quarter car at equal suspension travel (tire deflection +21 %), and about 19 %
+    below passive on the front axle with 20 % less travel and about the same (+1 %) tire
+    deflection. Gains are of order 1-7 kN/m on the deflections and 1-2 kN·s/m on the body
+    velocity (a skyhook-like term); the body mode's damping ratio rises from about 0.22 to
+    0.65. On a 5 cm raised-cosine step the peak force is below 1 kN.
     """
     n = model.n_corners
     nx = _N_STATE_PER_CORNER * n

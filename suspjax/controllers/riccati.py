@@ -17,7 +17,7 @@ so no derivative ever runs through the iterations of the forward solve. The rule
 and higher derivatives all work.
 
 The forward solve, in float64, agrees with ``scipy.linalg.solve_continuous_are`` to
-about 1e-12 relative on the suspjax models:
+about 1e-14 relative on the suspjax models (1e-9 is what the tests demand):
 
 1. the cross term is removed (``A ← A − B R⁻¹ Nᵀ``, ``Q ← Q − N R⁻¹ Nᵀ``);
 2. the state is rescaled by a diagonal matrix of powers of two that balances the
@@ -29,7 +29,7 @@ about 1e-12 relative on the suspjax models:
 4. a fixed number of Newton (Kleinman) steps in defect-correction form polish ``X``.
 
 Lyapunov equations are solved as Kronecker-product linear systems (``n² × n²``),
-which is exact and cheap for the state sizes here (``n ≤ ~16``; memory grows as ``n⁴``).
+which is direct and cheap for the state sizes here (``n ≤ ~16``; memory grows as ``n⁴``).
 
 ``Q`` and ``R`` are used through their symmetric parts, so the derivative with respect
 to an off-diagonal entry is the derivative of the symmetrised problem.

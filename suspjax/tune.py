@@ -1,0 +1,253 @@
+"""``python -m suspjax.tune CONFIG [--out DIR] [--resume]``: tune, evaluate, report.
+
+1. Builds the configured model and controllers (the seeds).
+2. Tunes each controller named in ``tuning.tune`` by gradient descent (optax) on a fresh
+   batch of ISO 8608 training roads every step (:mod:`suspjax.tuning`), against the
+   cost of :mod:`suspjax.cost`, normalised by the seed passive suspension.
+3. Scores every controller — seeds and tuned — on the configured scenarios, which the
+   tuner never saw (held-out seeds and the thesis's step cases), with the same metrics
+   as ``simulate`` plus the cost itself.
+4. Writes into DIR: ``metrics.json``, ``params.json``, ``history.csv``, figures
+   (``*.png``), ``report.md``, ``controller.fis`` and ``controller.fcl`` (the tuned fuzzy
+   controller), ``config.json`` and ``checkpoints/`` (for ``--resume``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import io
+import sys
+import time
+from pathlib import Path
+
+from suspjax._cli import EXIT_DIVERGED, enable_dtype, run_main
+from suspjax.config import load_config, read_yaml
+from suspjax.io import save_figure, write_atomic, write_json
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(
+        prog="python -m suspjax.tune",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("config", help="YAML config (see docs/CONFIG.md)")
+    parser.add_argument("--out", default=None, help="output folder (default: out/<config name>)")
+    parser.add_argument(
+        "--resume", action="store_true", help="continue from the checkpoints in DIR/checkpoints"
+    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    return parser.parse_args(argv)
+
+
+def _history_csv(histories: dict) -> str:
+    from suspjax.tuning import HISTORY_FIELDS
+
+    buffer = io.StringIO()
+    writer = csv.DictWriter(
+        buffer, fieldnames=("controller",) + HISTORY_FIELDS, lineterminator="\n"
+    )
+    writer.writeheader()
+    for name, rows in histories.items():
+        for row in rows:
+            writer.writerow({"controller": name, **{k: row[k] for k in HISTORY_FIELDS}})
+    return buffer.getvalue()
+
+
+def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = None) -> int:
+    """The whole tune-evaluate-report job (see the module docstring); returns an exit code."""
+    import jax
+    import jax.numpy as jnp
+
+    from suspjax import roads as road_lib
+    from suspjax.build import BuiltController, build_all
+    from suspjax.controllers.passive import passive
+    from suspjax.cost import CostSpec, CostWeights, references_from
+    from suspjax.evaluate import evaluate
+    from suspjax.parameterise import FAMILY_GROUPS, make_tunable
+    from suspjax.report import write_report
+    from suspjax.rollout import simulate_batch
+    from suspjax.tuning import OptimiserSpec, make_loss, tune
+
+    started = time.perf_counter()
+    model, vehicle, scenarios, controllers = build_all(cfg)
+    sim, tcfg = cfg["simulation"], cfg["tuning"]
+    dt = sim["dt"]
+    dtype = jnp.float64 if sim["dtype"] == "float64" else jnp.float32
+    train = tcfg["train_roads"]
+    t_train = road_lib.time_grid(train["duration"], dt, dtype=dtype)
+    road_kw = dict(
+        road_class=train["road_class"],
+        speed=train["speed"],
+        n_wheels=model.n_corners,
+        tracks=train["tracks"],
+        fade_in=train["fade_in"],
+    )
+    if train["tracks"] == "correlated":
+        road_kw["correlation"] = train["correlation"]
+
+    def sample_roads(key):
+        return road_lib.iso8608_batch(key, t_train, train["batch"], **road_kw).astype(dtype)
+
+    key = jax.random.PRNGKey(tcfg["seed"])
+    # References: the seed passive suspension on a reference batch the tuner never trains on.
+    ref_roads = road_lib.iso8608_batch(
+        jax.random.fold_in(key, 2**30), t_train, max(train["batch"], 8), **road_kw
+    ).astype(dtype)
+    passive_run = jax.jit(lambda v, r: simulate_batch(model, v, passive(), (), r, dt))
+    c = tcfg["cost"]
+    refs = references_from(
+        passive_run(vehicle, ref_roads).outputs,
+        model.static_tire_load(vehicle),
+        dt,
+        skip=c["skip"],
+        force_scale=c["force_scale"],
+    )
+    cost = CostSpec(
+        weights=CostWeights(
+            c["ride"],
+            c["handling"],
+            c["travel"],
+            c["effort"],
+            c["travel_penalty"],
+            c["force_penalty"],
+        ),
+        references=refs,
+        travel_limit=c["travel_limit"],
+        force_limit=c["force_limit"],
+        skip=c["skip"],
+    )
+    o = tcfg["optimiser"]
+    opt = OptimiserSpec(
+        o["name"],
+        o["learning_rate"],
+        o["schedule"],
+        o["clip_norm"],
+        o["steps"],
+        o["patience"],
+        o["min_delta"],
+    )
+
+    by_name = {b.name: b for b in controllers}
+    histories, tuned, tuned_info = {}, [], {}
+    ckpt_dir = out / "checkpoints"
+    for item in tcfg["tune"]:
+        seed = by_name[item["controller"]]
+        name = item["name"] or f"{seed.name}_tuned"
+        free = tuple(item["free"] or FAMILY_GROUPS[seed.spec["type"]])
+        tunable = make_tunable(seed.spec, seed.params, model, free)
+        raw0 = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), tunable.raw)
+        tunable = tunable._replace(raw=raw0)
+        loss = make_loss(model, seed.controller, tunable, vehicle, dt, cost)
+        result = tune(
+            tunable,
+            loss,
+            sample_roads,
+            opt,
+            key=jax.random.fold_in(key, len(tuned)),
+            vehicle=vehicle,
+            out_dir=ckpt_dir,
+            label=name,
+            checkpoint_every=tcfg["checkpoint_every"],
+            resume=resume,
+            stop_after=stop_after,
+        )
+        if result.stopped == "stop_after":
+            return 130
+        histories[name] = result.history
+        write_atomic(out / "history.csv", _history_csv(histories))
+        tuned_vehicle = result.vehicle if seed.spec["type"] in ("passive", "skyhook") else None
+        tuned.append(
+            BuiltController(name, seed.controller, result.params, seed.spec, tuned_vehicle)
+        )
+        tuned_info[name] = {
+            "seed": seed.name,
+            "family": seed.spec["type"],
+            "free": list(free),
+            "stopped": result.stopped,
+            "steps": len(result.history),
+        }
+    tune_time = time.perf_counter() - started
+
+    everyone = controllers + tuned
+    evaluation = evaluate(
+        model,
+        vehicle,
+        everyone,
+        scenarios,
+        dt,
+        travel_limit=sim["travel_limit"],
+        skip=sim["metrics_skip"],
+        cost=cost,
+    )
+    write_json(out / "config.json", cfg)
+    write_json(out / "metrics.json", evaluation.metrics)
+    write_atomic(out / "history.csv", _history_csv(histories))
+    write_json(out / "params.json", _params_json(everyone, tuned_info, vehicle))
+    report = write_report(
+        out,
+        cfg=cfg,
+        model=model,
+        vehicle=vehicle,
+        controllers=everyone,
+        tuned_info=tuned_info,
+        histories=histories,
+        evaluation=evaluation,
+        cost=cost,
+        tune_time=tune_time,
+        save_figure=save_figure,
+    )
+    print(report.summary)
+    print(f"\nwrote {out}/ (report.md, metrics.json, params.json, history.csv, figures)")
+    for div in evaluation.divergences:
+        print("diverged: " + div.message(), file=sys.stderr)
+    return EXIT_DIVERGED if evaluation.divergences else 0
+
+
+def _tree_json(value):
+    import numpy as np
+
+    if dataclasses.is_dataclass(value):
+        return {f.name: _tree_json(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if hasattr(value, "_asdict"):
+        return {k: _tree_json(v) for k, v in value._asdict().items()}
+    if isinstance(value, tuple | list):
+        return [_tree_json(v) for v in value]
+    arr = np.asarray(value)
+    return arr.tolist() if arr.ndim else float(arr)
+
+
+def _params_json(controllers, tuned_info, vehicle) -> dict:
+    out = {}
+    for built in controllers:
+        entry = {"type": built.spec["type"], "params": _tree_json(built.params)}
+        if built.name in tuned_info:
+            entry.update(tuned_info[built.name])
+        if built.vehicle is not None:
+            changed = {
+                f.name: float(getattr(built.vehicle, f.name))
+                for f in dataclasses.fields(built.vehicle)
+                if float(getattr(built.vehicle, f.name)) != float(getattr(vehicle, f.name))
+            }
+            entry["vehicle"] = changed
+        out[built.name] = entry
+    return out
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+
+    def body() -> int:
+        cfg = load_config(read_yaml(args.config))
+        enable_dtype(cfg["simulation"]["dtype"])
+        out = Path(args.out) if args.out else Path("out") / Path(args.config).stem
+        out.mkdir(parents=True, exist_ok=True)
+        return run(cfg, out, resume=args.resume)
+
+    return run_main(body, args.debug)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
