@@ -1,4 +1,4 @@
-"""Config validation: every bad value is refused with the key path, the value and what is allowed."""
+"""Config validation: bad values are refused naming the key path, the value and what is allowed."""
 
 import copy
 import subprocess
