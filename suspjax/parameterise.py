@@ -110,8 +110,8 @@ def fuzzy_tunable(params: fuzzy.FuzzyParams, free: tuple[str, ...]) -> Tunable:
 
     Centres of input ``i``: ``c_0 = span_i * first`` and ``c_j = c_{j-1} + span_i *
     softplus(gap_j)`` with ``span_i`` :data:`CENTRE_UNIT` times the seed universe's width;
-    widths ``σ_seed * exp(raw)``; rule outputs in units of :data:`RULE_OUTPUT_UNIT` times the seed's largest
-    |output|; gain and input scalings as log-ratios.
+    widths ``σ_seed * exp(raw)``; rule outputs in units of :data:`RULE_OUTPUT_UNIT` times
+    the seed's largest |output|; gain and input scalings as log-ratios.
     """
     spans = [CENTRE_UNIT * (float(np.ptp(np.asarray(c))) or 1.0) for c in params.centres]
     # One raw unit of a rule output is 5 % of the largest seed output: a rule output is a
