@@ -43,7 +43,7 @@ tuning:
     - {controller: flc}                 # every fuzzy parameter, from the thesis preset
     - {controller: passive}             # spring and damper rates: a fair passive baseline
     - {controller: lqr_physical}        # LQR's physical weights through the Riccati solution
-  train_roads: {road_class: C, speed: 20.0, tracks: correlated, correlation: 0.5, duration: 3.0, batch: 8}
-  optimiser: {name: adam, learning_rate: 0.05, schedule: cosine, clip_norm: 1.0, steps: 120, patience: 40}
+  train_roads: {road_class: C, speed: 20.0, tracks: correlated, correlation: 0.5, duration: 3.0, batch: 16}
+  optimiser: {name: adam, learning_rate: 0.05, schedule: cosine, clip_norm: 1.0, steps: 150, patience: 40}
   cost: {ride: 1.0, handling: 1.0, travel: 0.5, effort: 0.1, travel_limit: 0.1, force_limit: 3000.0}
   checkpoint_every: 10

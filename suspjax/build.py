@@ -14,7 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from suspjax import roads as road_lib
-from suspjax.controllers import faults, fuzzy, fuzzy_pd, lqr
+from suspjax.controllers import faults, fuzzy, lqr
+from suspjax.controllers.fuzzy_pd import FuzzyPDParams, fuzzy_pd
 from suspjax.controllers.base import Controller
 from suspjax.controllers.passive import passive
 from suspjax.controllers.skyhook import SkyhookParams, skyhook
@@ -132,9 +133,9 @@ def build_controller(
     elif kind == "fuzzy":
         controller, params = _build_fuzzy(spec, path)
     elif kind == "fuzzy_pd":
-        controller = fuzzy_pd.fuzzy_pd(dt=dt, n_corners=model.n_corners)
+        controller = fuzzy_pd(dt=dt, n_corners=model.n_corners)
         params = dataclasses.replace(
-            fuzzy_pd.FuzzyPDParams(),
+            FuzzyPDParams(),
             **_given(spec, "psf", "dsf", "kp_min", "kp_max", "kd_min", "kd_max", "force_limit"),
         )
     elif kind == "lqr":

@@ -139,15 +139,20 @@ def surface_figure(surfaces: dict, x_grid, y_grid, x_label: str, y_label: str, t
 
 def ride_handling_figure(points: dict, scenario: str):
     """Ride (Wk RMS body acceleration) vs handling (RMS dynamic tire load ratio) scatter."""
-    fig, ax = plt.subplots(figsize=(6.5, 4.8))
-    for i, (name, (ride, handling)) in enumerate(points.items()):
-        marker = "*" if name.endswith("_tuned") else "o"
+    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    # A tuned controller shares its seed's colour and is drawn as a star.
+    bases = list(dict.fromkeys(name.removesuffix("_tuned") for name in points))
+    cmap = plt.get_cmap("tab20" if len(bases) > 10 else "tab10")
+    for name, (ride, handling) in points.items():
+        tuned = name.endswith("_tuned")
+        colour = cmap(bases.index(name.removesuffix("_tuned")) % cmap.N)
         ax.scatter(
             ride,
             handling,
-            s=90 if marker == "*" else 45,
-            marker=marker,
-            color=f"C{i % 10}",
+            s=140 if tuned else 45,
+            marker="*" if tuned else "o",
+            color=colour,
+            edgecolor="k" if tuned else "none",
             label=name,
             zorder=3,
         )
