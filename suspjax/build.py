@@ -15,8 +15,8 @@ import numpy as np
 
 from suspjax import roads as road_lib
 from suspjax.controllers import faults, fuzzy, lqr
-from suspjax.controllers.fuzzy_pd import FuzzyPDParams, fuzzy_pd
 from suspjax.controllers.base import Controller
+from suspjax.controllers.fuzzy_pd import FuzzyPDParams, fuzzy_pd
 from suspjax.controllers.passive import passive
 from suspjax.controllers.skyhook import SkyhookParams, skyhook
 from suspjax.models import Model, front_axle, quarter_car
