@@ -109,3 +109,22 @@ def test_cli_exit_status_2_and_one_line(tmp_path, text, key):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_atomic_writes_leave_no_temporaries_and_normal_permissions(tmp_path):
+    import os
+    import stat
+
+    from suspjax.io import write_atomic, write_json
+
+    path = write_atomic(tmp_path / "a.txt", "first")
+    write_atomic(path, "second")
+    assert path.read_text() == "second"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
+    with pytest.raises(ValueError, match="non-finite"):
+        write_json(tmp_path / "b.json", {"x": float("nan")})
+    assert not (tmp_path / "b.json").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]

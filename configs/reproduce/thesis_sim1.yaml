@@ -20,6 +20,8 @@ scenarios:                  # thesis §6.2–6.5: the three road cases of every 
     road: {type: step, height: 0.05, start: 0.5, rise_time: 0.0, side: right}
   - name: left_only         # "... & vice versa"
     road: {type: step, height: 0.05, start: 0.5, rise_time: 0.0, side: left}
+  - name: iso_c             # beyond the thesis: ride comfort on ISO 8608 class C roads, 72 km/h
+    road: {type: iso8608, road_class: C, speed: 20.0, seed: 101, n_roads: 4, tracks: correlated, correlation: 0.5}
 
 controllers:
   - {name: passive, type: passive}
