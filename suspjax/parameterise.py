@@ -92,7 +92,7 @@ def passive_tunable(free: tuple[str, ...]) -> Tunable:
 
 def skyhook_tunable(params: SkyhookParams, free: tuple[str, ...]) -> Tunable:
     """Skyhook gain (log-ratio to the seed) and, optionally, the passive rates."""
-    seed = jnp.maximum(jnp.asarray(params.sky_damping, jnp.float32), 1.0)
+    seed = jnp.maximum(jnp.asarray(params.sky_damping), 1.0)
     raw = {
         "sky_damping": jnp.zeros(()),
         "spring_stiffness": jnp.zeros(()),

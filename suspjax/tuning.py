@@ -94,6 +94,9 @@ def make_loss(model, controller, tunable: Tunable, vehicle, dt: float, cost: Cos
         vehicle_, params = tunable.to_params({**fixed, **free_raw}, vehicle)
         result = simulate_batch(model, vehicle_, controller, params, roads, dt, checkpoint=True)
         total, terms = batch_cost(result.outputs, static, dt, cost)
+        # A diverged road makes the cost infinite, so the tuner skips that step even where
+        # the (meaningless) cost and gradient happen to be finite.
+        total = jnp.where(jnp.any(result.diverged), jnp.inf, total)
         return total, terms
 
     return loss
@@ -107,7 +110,7 @@ def make_step(
     def step(free_raw, opt_state, key, index):
         roads = sample_roads(jax.random.fold_in(key, index))
         (value, terms), grads = jax.value_and_grad(loss, has_aux=True)(free_raw, roads)
-        grad_norm = optax.global_norm(grads)
+        grad_norm = optax.tree_utils.tree_norm(grads)
         finite = jnp.isfinite(grad_norm) & jnp.isfinite(value)
         grads = jax.tree_util.tree_map(lambda g: jnp.where(finite, g, 0.0), grads)
         updates, new_state = optimiser.update(grads, opt_state, free_raw)
@@ -199,6 +202,7 @@ def tune(
     opt_state = optimiser.init(free_raw)
     history: list[dict] = []
     start = 0
+    saved: dict = {}
     ckpt = out_dir / f"{label}.ckpt" if out_dir is not None else None
     if resume and ckpt is not None and ckpt.exists():
         saved = pickle.loads(ckpt.read_bytes())
@@ -209,7 +213,9 @@ def tune(
     else:
         finished = None
     step_fn = make_step(loss, optimiser, sample_roads)
-    best = min((h["smoothed_cost"] for h in history), default=np.inf)
+    # The best smoothed cost that counted as an improvement (not the history's minimum:
+    # on a slow decline they differ, and the plateau test must resume where it was).
+    best = saved.get("best", min((h["smoothed_cost"] for h in history), default=np.inf))
     since_best = 0 if not history else history[-1].get("since_best", 0)
     smoothed = history[-1]["smoothed_cost"] if history else None
     progress = _Progress(label, optimiser_spec.steps)
@@ -225,6 +231,7 @@ def tune(
             "history": history,
             "step": step_done,
             "stopped": done,
+            "best": best,
         }
         write_atomic(ckpt, pickle.dumps(payload))
         write_atomic(out_dir / f"{label}_history.csv", _history_csv(history))
