@@ -1,0 +1,144 @@
+"""Shared helpers of the benchmarks: XLA flags, timing, machine facts, JSON, tables.
+
+Import this module *before* JAX: :func:`setup` sets ``XLA_FLAGS`` for this process only:
+with ``--flag``, the internal ``--xla_cpu_use_fusion_emitters=false`` (not used by default:
+docs/PERFORMANCE.md measures that it no longer helps the batched core), and with
+``devices`` the number of host CPU devices.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+FLAG = "--xla_cpu_use_fusion_emitters=false"
+_STATE: dict = {}
+
+
+def setup(argv=None, *, devices: int | None = None) -> dict:
+    """Parse ``--flag`` / ``--quick`` from ``argv`` and set ``XLA_FLAGS`` (before JAX)."""
+    argv = sys.argv[1:] if argv is None else argv
+    if _STATE:  # already set up in this process (a benchmark importing another)
+        return dict(_STATE)
+    use_flag = "--flag" in argv
+    flags = os.environ.get("XLA_FLAGS", "").split()
+    if use_flag and FLAG not in flags:
+        flags.append(FLAG)
+    if devices:
+        flags.append(f"--xla_force_host_platform_device_count={devices}")
+    os.environ["XLA_FLAGS"] = " ".join(flags)
+    if "jax" in sys.modules:
+        raise RuntimeError("benchmarks._common.setup must run before JAX is imported")
+    _STATE.update(
+        {"xla_flag": use_flag, "quick": "--quick" in argv, "xla_flags": os.environ["XLA_FLAGS"]}
+    )
+    return dict(_STATE)
+
+
+def machine() -> dict:
+    """The facts a reader needs to compare numbers across machines."""
+    import jax
+
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "jaxlib": __import__("jaxlib").__version__,
+        "backend": jax.default_backend(),
+        "devices": [str(d) for d in jax.devices()],
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+    }
+
+
+def block(x):
+    import jax
+
+    return jax.block_until_ready(x)
+
+
+def timed(fn, *args, repeats: int = 3, warmup: int = 1) -> dict:
+    """Median wall and process-CPU seconds of ``fn(*args)`` over ``repeats`` (after warm-up).
+
+    CPU seconds are reported because the machine is shared: when other processes hold the
+    cores, wall time stretches while the CPU time this process needed stays close.
+    """
+    for _ in range(warmup):
+        block(fn(*args))
+    walls, cpus = [], []
+    for _ in range(repeats):
+        c0, t0 = time.process_time(), time.perf_counter()
+        block(fn(*args))
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return {
+        "wall_s": statistics.median(walls),
+        "cpu_s": statistics.median(cpus),
+        "walls": walls,
+        "cpus": cpus,
+    }
+
+
+def compile_timed(jitted, *args):
+    """``(compiled, seconds)``: ``jitted.lower(*args).compile()`` timed."""
+    t0 = time.perf_counter()
+    compiled = jitted.lower(*args).compile()
+    return compiled, time.perf_counter() - t0
+
+
+def write_json(name: str, payload: dict) -> Path:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.json"
+    path.write_text(json.dumps(payload, indent=2, default=float) + "\n")
+    return path
+
+
+def table(rows: list[dict], columns: list[tuple[str, str]]) -> str:
+    """A markdown table: ``columns`` = ``[(key, header)]``; numbers formatted compactly."""
+
+    def fmt(v):
+        if v is None:
+            return "–"
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        if isinstance(v, float):
+            if v == 0:
+                return "0"
+            a = abs(v)
+            if a >= 1e6:
+                return f"{v / 1e6:.2f} M"
+            if a >= 1e3:
+                return f"{v / 1e3:.1f} k"
+            if a >= 10:
+                return f"{v:.1f}"
+            if a >= 0.01:
+                return f"{v:.3g}"
+            return f"{v:.2e}"
+        return str(v)
+
+    head = "| " + " | ".join(h for _, h in columns) + " |"
+    rule = "|" + "|".join("---" for _ in columns) + "|"
+    body = ["| " + " | ".join(fmt(r.get(k)) for k, _ in columns) + " |" for r in rows]
+    return "\n".join([head, rule, *body])
+
+
+def peak_rss_mib() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

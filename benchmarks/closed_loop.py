@@ -1,0 +1,249 @@
+"""Forward closed loop: road-steps per second, compile time, FLOPs per step, memory.
+
+The closed loop of issue 7: front axle (thesis nonlinear model), two thesis FLCs, RK4,
+dt = 1e-3, 5 s roads, float32, every metric accumulated. Rows:
+
+* ``fast`` — :func:`suspjax.fast.simulate` (the batched core) at B = 1, 64, 1024, 8192;
+* ``per-road vmap`` — :func:`suspjax.simulate_batch` + :func:`suspjax.metrics_batch` (the
+  per-road code under ``vmap``; it stores trajectories to compute metrics, so not at 8192),
+  and the same without metrics (final state only);
+* attempts at B = 1024 (and 8192): each change of docs/PERFORMANCE.md switched off or on;
+* ``--devices N`` runs the batch sharded over N host devices (one per core) instead.
+
+    python benchmarks/closed_loop.py [--quick] [--flag] [--devices N] [--tag NAME]
+"""
+
+from __future__ import annotations
+
+import sys
+
+from _common import setup  # noqa: I001  (must run before JAX)
+
+ARGS = sys.argv[1:]
+DEVICES = int(ARGS[ARGS.index("--devices") + 1]) if "--devices" in ARGS else None
+OPTS = setup(ARGS, devices=DEVICES)
+TAG = (
+    ARGS[ARGS.index("--tag") + 1]
+    if "--tag" in ARGS
+    else (
+        "closed_loop"
+        + ("_flag" if OPTS["xla_flag"] else "")
+        + (f"_{DEVICES}dev" if DEVICES else "")
+    )
+)
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+from _common import compile_timed, machine, peak_rss_mib, table, timed, write_json  # noqa: E402
+
+from suspjax import fast, front_axle, metrics_batch, sharding, simulate_batch  # noqa: E402
+from suspjax.controllers import fuzzy  # noqa: E402
+
+DT, DURATION = 1e-3, 5.0
+N_STEPS = int(round(DURATION / DT))
+BATCHES = (1, 64, 1024) if OPTS["quick"] else (1, 64, 1024, 8192)
+REPEATS = 3
+
+
+def make_roads(n: int) -> jnp.ndarray:
+    """``n`` class-C roads at 20 m/s (correlated tracks): 1024 distinct ones, tiled beyond
+    (the speed does not depend on the road's content)."""
+    distinct = min(n, 1024)
+    roads = fast.iso8608_batch(
+        jax.random.PRNGKey(0),
+        DURATION,
+        DT,
+        distinct,
+        road_class="C",
+        speed=20.0,
+        tracks="correlated",
+        correlation=0.5,
+        dtype=jnp.float32,
+    )
+    reps = -(-n // distinct)
+    return jnp.tile(roads, (reps, 1, 1))[:n]
+
+
+VEHICLE = front_axle().default_params()
+PARAMS = fuzzy.thesis_params(dtype=jnp.float32)
+
+
+def fast_forward(**options):
+    trig = options.pop("trig", None)
+    model = fast.front_axle() if trig is None else fast.front_axle(trig=trig)
+    controller = fast.fuzzy_controller()
+
+    def run(roads):
+        result = fast.simulate(model, VEHICLE, controller, PARAMS, roads, DT, **options)
+        return result.metrics, result.diverged
+
+    return run
+
+
+def per_road(metrics: bool):
+    model, controller = front_axle(), fuzzy.fuzzy_controller()
+
+    def run(roads):
+        result = simulate_batch(model, VEHICLE, controller, PARAMS, roads, DT)
+        if not metrics:
+            return result.final_state
+        return metrics_batch(result, model=model, vehicle=VEHICLE, dt=DT)
+
+    return run
+
+
+def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
+    """``flops_batch``: the batch one pass of the compiled loop body covers (a block when the
+    batch runs block after block; XLA's cost analysis counts a loop body once)."""
+    n = roads.shape[0]
+    if DEVICES:
+        call = sharding.sharded(fn)
+        t_compile = timed(call, roads, repeats=1, warmup=0)["wall_s"]  # first call compiles
+        flops = None
+        memory = None
+    else:
+        compiled, t_compile = compile_timed(jax.jit(fn), roads)
+        call = compiled
+        cost = compiled.cost_analysis()
+        flops = {
+            "flops_per_road_step": float(cost.get("flops", 0.0)) / (flops_batch or n),
+            "transcendentals_per_road_step": float(cost.get("transcendentals", 0.0))
+            / (flops_batch or n),
+        }
+        mem = compiled.memory_analysis()
+        memory = {
+            "argument_MiB": mem.argument_size_in_bytes / 2**20,
+            "output_MiB": mem.output_size_in_bytes / 2**20,
+            "temp_MiB": mem.temp_size_in_bytes / 2**20,
+        }
+    t = timed(call, roads, repeats=REPEATS)
+    row = {
+        "row": label,
+        "B": n,
+        "compile_s": t_compile,
+        "wall_s": t["wall_s"],
+        "cpu_s": t["cpu_s"],
+        "road_steps_per_s": n * N_STEPS / t["wall_s"],
+        "road_steps_per_cpu_s": n * N_STEPS / t["cpu_s"],
+        **(flops or {}),
+        **({"memory": memory} if memory else {}),
+        **extra,
+    }
+    print(
+        f"{label:44s} B={n:5d} compile {t_compile:5.2f} s  "
+        f"{row['road_steps_per_s'] / 1e6:7.3f} M/s wall  "
+        f"{row['road_steps_per_cpu_s'] / 1e6:7.3f} M/cpu-s",
+        flush=True,
+    )
+    return row
+
+
+def main():
+    rows = []
+    roads_all = make_roads(max(BATCHES))
+    for b in BATCHES:
+        rows.append(
+            measure(
+                "fast",
+                fast_forward(),
+                roads_all[:b],
+                flops_batch=min(b, fast.core.CPU_BLOCK),
+                section="forward",
+            )
+        )
+    if DEVICES:
+        payload = {"machine": machine(), "options": OPTS, "rows": rows}
+        write_json(TAG, payload)
+        return
+    for b in BATCHES:
+        if b <= 1024:
+            rows.append(
+                measure("per-road vmap + metrics", per_road(True), roads_all[:b], section="forward")
+            )
+        rows.append(
+            measure("per-road vmap, no metrics", per_road(False), roads_all[:b], section="forward")
+        )
+    r1024 = roads_all[:1024]
+    attempts = [
+        ("fast, fence=False", dict(fence=False)),
+        ("fast, trig=increment", dict(trig="increment")),
+        ("fast, trig=xla", dict(trig="xla")),
+        ("fast, fence=False, trig=xla", dict(fence=False, trig="xla")),
+        ("fast, chunk=25", dict(chunk=25)),
+        ("fast, chunk=500", dict(chunk=500)),
+        ("fast, unroll=2", dict(unroll=2)),
+        ("fast, metrics=False", dict(metrics=False)),
+    ]
+    if OPTS["quick"]:
+        attempts = attempts[:3]
+    for label, options in attempts:
+        rows.append(measure(label, fast_forward(**options), r1024, section="attempt"))
+    if 8192 in BATCHES:
+        for size in (None, 256, 512, 2048):
+            rows.append(
+                measure(
+                    f"fast, block_size={size}",
+                    fast_forward(block_size=size),
+                    roads_all,
+                    flops_batch=size,
+                    section="attempt",
+                )
+            )
+        # memory of the 8192 x 5 s batch: metrics only vs one full trajectory on request
+        traj = (
+            jax.jit(
+                lambda r: (
+                    fast.simulate(
+                        fast.front_axle(),
+                        VEHICLE,
+                        fast.fuzzy_controller(),
+                        PARAMS,
+                        r,
+                        DT,
+                        outputs=("body_acc",),
+                    ).outputs
+                )
+            )
+            .lower(roads_all)
+            .compile()
+            .memory_analysis()
+        )
+        rows.append(
+            {
+                "row": "fast + outputs=('body_acc',) (compiled only)",
+                "B": 8192,
+                "section": "memory",
+                "memory": {
+                    "argument_MiB": traj.argument_size_in_bytes / 2**20,
+                    "output_MiB": traj.output_size_in_bytes / 2**20,
+                    "temp_MiB": traj.temp_size_in_bytes / 2**20,
+                },
+            }
+        )
+    payload = {
+        "machine": machine(),
+        "options": OPTS,
+        "closed_loop": "front axle (nonlinear), 2 thesis FLCs, RK4, dt=1e-3, 5 s, float32",
+        "n_steps": N_STEPS,
+        "peak_rss_MiB": peak_rss_mib(),
+        "rows": rows,
+    }
+    write_json(TAG, payload)
+    print()
+    print(
+        table(
+            rows,
+            [
+                ("row", "implementation"),
+                ("B", "B"),
+                ("compile_s", "compile s"),
+                ("road_steps_per_s", "road-steps/s"),
+                ("road_steps_per_cpu_s", "road-steps/CPU-s"),
+                ("flops_per_road_step", "flops/step"),
+            ],
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,147 @@
+"""Gradient of the tuning cost relative to the forward pass, and compile times.
+
+The tuning cost of configs/front_axle.yaml (every thesis-FLC group free) on the config's
+training batch (16 class-C roads × 3 s) and on 1024 roads × 5 s; for the batched core
+(``suspjax.fast.make_loss``) and the per-road code (``suspjax.tuning.make_loss``). Rows
+report value-and-gradient time / forward (cost only) time, both from the same process,
+compile times, and XLA's temporary memory. Attempts vary the checkpoint mode and the
+fuzzy backward.
+
+    python benchmarks/gradient.py [--quick] [--flag]
+"""
+
+from __future__ import annotations
+
+import sys
+
+from _common import setup  # noqa: I001
+
+OPTS = setup(sys.argv[1:])
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+from _common import compile_timed, machine, table, timed, write_json  # noqa: E402
+
+from suspjax import fast, front_axle  # noqa: E402
+from suspjax.controllers import fuzzy  # noqa: E402
+from suspjax.cost import CostReferences, CostSpec, CostWeights  # noqa: E402
+from suspjax.parameterise import FAMILY_GROUPS, fuzzy_tunable  # noqa: E402
+from suspjax.tuning import make_loss  # noqa: E402
+
+DT = 1e-3
+VEHICLE = front_axle().default_params()
+SEED = fuzzy.thesis_params(dtype=jnp.float32)
+TUNABLE = fuzzy_tunable(SEED, FAMILY_GROUPS["fuzzy"])
+# references of the order of the passive suspension's on class C (their values do not
+# change the cost of a gradient; the tuning benchmark computes the config's own)
+SPEC = CostSpec(
+    CostWeights(),
+    CostReferences(0.35, 0.035, 0.006),
+    travel_limit=0.1,
+    force_limit=3000.0,
+    skip=0.5,
+)
+
+
+def roads(n, duration):
+    return fast.iso8608_batch(
+        jax.random.PRNGKey(7),
+        duration,
+        DT,
+        n,
+        road_class="C",
+        speed=20.0,
+        tracks="correlated",
+        correlation=0.5,
+        dtype=jnp.float32,
+    )
+
+
+def losses(kind, **options):
+    if kind == "fast":
+        return fast.make_loss(
+            fast.front_axle(),
+            fast.fuzzy_controller(custom_gradient=options.pop("custom_gradient", True)),
+            TUNABLE,
+            VEHICLE,
+            DT,
+            SPEC,
+            **options,
+        )
+    return make_loss(front_axle(), fuzzy.fuzzy_controller(), TUNABLE, VEHICLE, DT, SPEC)
+
+
+def measure(label, kind, road_batch, repeats=3, **options):
+    loss = losses(kind, **options)
+    raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
+    fwd, t_fwd_compile = compile_timed(jax.jit(lambda p, r: loss(p, r)[0]), raw, road_batch)
+    grad, t_grad_compile = compile_timed(
+        jax.jit(jax.value_and_grad(lambda p, r: loss(p, r)[0])), raw, road_batch
+    )
+    t_f = timed(fwd, raw, road_batch, repeats=repeats)
+    t_g = timed(grad, raw, road_batch, repeats=repeats)
+    row = {
+        "row": label,
+        "B": road_batch.shape[0],
+        "duration_s": (road_batch.shape[1] - 1) / 2 * DT,
+        "forward_cpu_s": t_f["cpu_s"],
+        "grad_cpu_s": t_g["cpu_s"],
+        "forward_wall_s": t_f["wall_s"],
+        "grad_wall_s": t_g["wall_s"],
+        "grad_over_forward": t_g["cpu_s"] / t_f["cpu_s"],
+        "forward_compile_s": t_fwd_compile,
+        "grad_compile_s": t_grad_compile,
+        "grad_temp_MiB": grad.memory_analysis().temp_size_in_bytes / 2**20,
+    }
+    print(row, flush=True)
+    return row
+
+
+def main():
+    rows = []
+    small = roads(16, 3.0)
+    rows.append(measure("fast (checkpoint=step)", "fast", small))
+    rows.append(measure("per-road vmap (jax.checkpoint per step)", "per-road", small))
+    attempts = [
+        ("fast, checkpoint=both", dict(checkpoint="both")),
+        ("fast, checkpoint=chunk", dict(checkpoint="chunk")),
+        ("fast, checkpoint=None", dict(checkpoint=None)),
+        ("fast, autodiff fuzzy backward", dict(custom_gradient=False)),
+        ("fast, fence=False", dict(fence=False)),
+    ]
+    for label, options in attempts[: 2 if OPTS["quick"] else None]:
+        rows.append(measure(label, "fast", small, **options))
+    if not OPTS["quick"]:
+        big = roads(1024, 5.0)
+        rows.append(measure("fast (checkpoint=both)", "fast", big, repeats=2, checkpoint="both"))
+        rows.append(measure("per-road vmap (jax.checkpoint per step)", "per-road", big, repeats=2))
+    fast_forward = {r["B"]: r["forward_cpu_s"] for r in rows if r["row"].startswith("fast (")}
+    for r in rows:
+        r["grad_over_fast_forward"] = r["grad_cpu_s"] / fast_forward[r["B"]]
+    write_json(
+        "gradient",
+        {
+            "machine": machine(),
+            "options": OPTS,
+            "rows": rows,
+            "n_params": sum(x.size for x in jax.tree_util.tree_leaves(TUNABLE.raw)),
+        },
+    )
+    print(
+        table(
+            rows,
+            [
+                ("row", "implementation"),
+                ("B", "B"),
+                ("duration_s", "s"),
+                ("grad_over_forward", "grad / own forward"),
+                ("grad_over_fast_forward", "grad / fast forward"),
+                ("grad_compile_s", "grad compile s"),
+                ("grad_temp_MiB", "temp MiB"),
+            ],
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,198 @@
+"""Run every benchmark (each in its own process) and print the summary table.
+
+    python benchmarks/run_all.py [--quick]      # writes benchmarks/results/*.json, summary.md
+
+Each script can also be run alone (see its docstring). On a shared machine read the
+road-steps per CPU-second columns and the ratios (measured within one process); wall-clock
+rates stretch with the other processes' load.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+
+JOBS = [
+    ("ceiling.py", []),
+    ("closed_loop.py", []),
+    ("closed_loop.py", ["--flag", "--quick"]),
+    ("closed_loop.py", ["--devices", "2"]),
+    ("peers.py", []),
+    ("gradient.py", []),
+    ("tuning.py", []),
+    ("derivative_free.py", []),
+]
+
+
+def load(name):
+    path = RESULTS / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def fmt(v, digits=3):
+    if v is None:
+        return "–"
+    if isinstance(v, str):
+        return v
+    a = abs(v)
+    if a >= 1e6:
+        return f"{v / 1e6:.2f} M"
+    if a >= 1e4:
+        return f"{v / 1e3:.0f} k"
+    if a >= 100:
+        return f"{v:.0f}"
+    return f"{v:.{digits}g}"
+
+
+def summary() -> str:
+    cl, nf, dev = load("closed_loop"), load("closed_loop_flag"), load("closed_loop_2dev")
+    peers, grad, tun, dfo, ceil = (
+        load(n) for n in ("peers", "gradient", "tuning", "derivative_free", "ceiling")
+    )
+    lines = []
+    m = (cl or {}).get("machine", {})
+    lines.append(
+        f"Machine: {m.get('cpu')}, {m.get('cores')} cores, jax {m.get('jax')}, "
+        f"1-min load average at start {m.get('load_average_1min')}, "
+        f"XLA_FLAGS `{m.get('xla_flags')}`."
+    )
+    lines.append("")
+    lines.append("| measurement | B | road-steps/s (wall) | road-steps/CPU-s | compile s | note |")
+    lines.append("|---|---|---|---|---|---|")
+
+    def add(label, row, note=""):
+        lines.append(
+            f"| {label} | {row.get('B', '–')} | {fmt(row.get('road_steps_per_s'))} | "
+            f"{fmt(row.get('road_steps_per_cpu_s'))} | {fmt(row.get('compile_s'))} | "
+            f"{note} |"
+        )
+
+    if cl:
+        for r in cl["rows"]:
+            if r.get("section") == "forward":
+                extra = ""
+                if r["row"] == "fast" and "flops_per_road_step" in r:
+                    extra = f"{r['flops_per_road_step']:.0f} flops/step (XLA)"
+                add(f"closed loop: {r['row']}", r, extra)
+    if dev:
+        for r in dev["rows"]:
+            add("closed loop: fast, sharded over 2 host devices (1 per core)", r)
+    if cl and nf:
+        base = {r["B"]: r for r in cl["rows"] if r["row"] == "fast"}
+        for r in nf["rows"]:
+            if r["row"] == "fast" and r["B"] in base:
+                ratio = r["road_steps_per_cpu_s"] / base[r["B"]]["road_steps_per_cpu_s"]
+                add(
+                    "closed loop: fast, with --xla_cpu_use_fusion_emitters=false",
+                    r,
+                    f"{ratio:.2f}x the default's rate",
+                )
+    if peers:
+        for r in peers["rows"]:
+            if not r["row"].startswith("(c)"):
+                add(
+                    r["row"],
+                    r,
+                    f"suspjax.fast is {r['fast_speedup_cpu']:.0f}x faster (CPU-s, same process)",
+                )
+    lines.append("")
+    if grad:
+        lines.append(
+            "| gradient of the tuning cost | B × s | grad / forward | "
+            "grad / fast forward | grad compile s | temp MiB |"
+        )
+        lines.append("|---|---|---|---|---|---|")
+        for r in grad["rows"]:
+            lines.append(
+                f"| {r['row']} | {r['B']} × {r['duration_s']:.0f} | "
+                f"{r['grad_over_forward']:.2f} | {r['grad_over_fast_forward']:.2f} | "
+                f"{r['grad_compile_s']:.1f} | {r['grad_temp_MiB']:.1f} |"
+            )
+        lines.append("")
+    if tun:
+        lines.append(
+            "| tuning configs/front_axle.yaml (FLC) | steps | stop | wall s | "
+            "s/step | held-out cost (seed "
+            f"{tun['seed_heldout_cost']:.3f}) |"
+        )
+        lines.append("|---|---|---|---|---|---|")
+        for r in tun["rows"]:
+            wall = fmt(r["wall_s"])
+            if "extrapolated_wall_s_to_same_steps" in r:
+                wall += (
+                    f" ({r['steps']} steps; {fmt(r['extrapolated_wall_s_to_same_steps'])} "
+                    "extrapolated to the same steps)"
+                )
+            lines.append(
+                f"| {r['row']} | {r['steps']} | {r['stopped']} | {wall} | "
+                f"{r['per_step_s']:.3f} | {r['heldout_cost']:.4f} |"
+            )
+        lines.append("")
+    if dfo:
+        reached = dfo["simulations_to_target"]
+        lines.append(
+            f"Derivative-free ({dfo['optimiser']}, {dfo['dimension']} parameters, population "
+            f"{dfo['popsize']}): target held-out cost {dfo['target_heldout_cost']:.4f} (the "
+            f"gradient tuner's, {dfo['gradient_simulations']} closed-loop simulations): "
+            + (
+                f"reached after {reached} simulations, {dfo['ratio_vs_gradient']:.1f}x more."
+                if reached
+                else f"not reached within {dfo['budget_simulations']} simulations (> "
+                f"{dfo['ratio_vs_gradient']:.0f}x), best {dfo['best_heldout']:.4f}."
+            )
+        )
+        lines.append("")
+    if ceil and cl:
+        fast_rows = {r["B"]: r for r in cl["rows"] if r["row"] == "fast"}
+        lines.append(
+            f"Ceiling: float32 matrix product {ceil['matmul_GFLOP_per_s']:.0f} GFLOP/s "
+            "(both cores)."
+        )
+        for b, r in sorted(fast_rows.items()):
+            if "flops_per_road_step" in r:
+                achieved = r["flops_per_road_step"] * r["road_steps_per_s"] / 1e9
+                lines.append(
+                    f"- B = {b}: {r['flops_per_road_step']:.0f} flops per road-step x "
+                    f"{fmt(r['road_steps_per_s'])} road-steps/s = {achieved:.1f} "
+                    f"GFLOP/s, {100 * achieved / ceil['matmul_GFLOP_per_s']:.1f} % of "
+                    "the matrix-product ceiling"
+                )
+        mem = [r for r in cl["rows"] if r["B"] == 8192 and "memory" in r]
+        for r in mem:
+            mm = r["memory"]
+            lines.append(
+                f"- memory, 8192 roads x 5 s, {r['row']}: arguments (the roads) "
+                f"{mm['argument_MiB']:.0f} MiB, outputs {mm['output_MiB']:.1f} MiB, "
+                f"XLA temporaries {mm['temp_MiB']:.1f} MiB"
+            )
+        lines.append(
+            f"- peak RSS of the closed-loop benchmark process: {cl.get('peak_rss_MiB', 0):.0f} MiB"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main():
+    quick = "--quick" in sys.argv[1:]
+    if "--summary" not in sys.argv[1:]:
+        for script, args in JOBS:
+            cmd = [sys.executable, str(HERE / script), *args, *(["--quick"] if quick else [])]
+            t0 = time.perf_counter()
+            print(f"== {script} {' '.join(args)}", flush=True)
+            done = subprocess.run(cmd, cwd=HERE)
+            print(
+                f"== {script}: exit {done.returncode} in {time.perf_counter() - t0:.0f} s",
+                flush=True,
+            )
+    text = summary()
+    (RESULTS / "summary.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

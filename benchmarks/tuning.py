@@ -1,0 +1,231 @@
+"""Time to tune the front-axle config's FLC to its plateau, and the held-out cost reached.
+
+configs/front_axle.yaml, exactly as ``python -m suspjax.tune`` sets it up: cost references
+from the seed passive suspension on a reference batch, the thesis FLC with every group
+free, adam (0.05, cosine, clip 1), a fresh batch of 16 class-C training roads × 3 s per
+step drawn from ``fold_in(key, step)`` (the same roads), early stop on a plateau (patience
+40) or 150 steps. Rows:
+
+* ``fast roads + fast loss`` — suspjax.fast.iso8608_batch and suspjax.fast.make_loss;
+* ``fast roads + per-road loss`` — the per-road simulator's gradient;
+* ``per-road roads + per-road loss`` — what ``python -m suspjax.tune`` runs today, timed over
+  its first steps (``--quick``: 5, else 15) and extrapolated to the same step count
+  (marked as such).
+
+Wall time includes compilation. The held-out cost is the config's ``iso_c_heldout`` scenario
+(8 roads × 5 s, seed 101), scored by the same cost.
+
+    python benchmarks/tuning.py [--quick] [--flag]
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from _common import setup  # noqa: I001
+
+OPTS = setup(sys.argv[1:])
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from _common import ROOT, machine, table, write_json  # noqa: E402
+
+from suspjax import fast  # noqa: E402
+from suspjax import roads as road_lib  # noqa: E402
+from suspjax.build import build_all  # noqa: E402
+from suspjax.config import load_config, read_yaml  # noqa: E402
+from suspjax.cost import CostSpec, CostWeights  # noqa: E402
+from suspjax.parameterise import FAMILY_GROUPS, make_tunable  # noqa: E402
+from suspjax.tuning import OptimiserSpec, make_loss, tune  # noqa: E402
+
+
+def setup_config():
+    cfg = load_config(read_yaml(ROOT / "configs" / "front_axle.yaml"))
+    model, vehicle, scenarios, controllers = build_all(cfg)
+    tcfg, dt = cfg["tuning"], cfg["simulation"]["dt"]
+    train = tcfg["train_roads"]
+    road_kw = dict(
+        road_class=train["road_class"],
+        speed=train["speed"],
+        n_wheels=model.n_corners,
+        tracks=train["tracks"],
+        fade_in=train["fade_in"],
+    )
+    if train["tracks"] == "correlated":
+        road_kw["correlation"] = train["correlation"]
+    key = jax.random.PRNGKey(tcfg["seed"])
+    fmodel = fast.front_axle(linear=cfg["model"]["linear"])
+    c = tcfg["cost"]
+    ref_roads = fast.iso8608_batch(
+        jax.random.fold_in(key, 2**30),
+        train["duration"],
+        dt,
+        max(train["batch"], 8),
+        dtype=jnp.float32,
+        **road_kw,
+    )
+    refs = fast.references_from(
+        fmodel,
+        vehicle,
+        fast.passive(),
+        (),
+        ref_roads,
+        dt,
+        skip=c["skip"],
+        force_scale=c["force_scale"],
+    )
+    cost = CostSpec(
+        weights=CostWeights(
+            c["ride"],
+            c["handling"],
+            c["travel"],
+            c["effort"],
+            c["travel_penalty"],
+            c["force_penalty"],
+        ),
+        references=refs,
+        travel_limit=c["travel_limit"],
+        force_limit=c["force_limit"],
+        skip=c["skip"],
+    )
+    o = tcfg["optimiser"]
+    opt = OptimiserSpec(
+        o["name"],
+        o["learning_rate"],
+        o["schedule"],
+        o["clip_norm"],
+        o["steps"],
+        o["patience"],
+        o["min_delta"],
+    )
+    seed = next(b for b in controllers if b.name == "flc")
+    tunable = make_tunable(seed.spec, seed.params, model, FAMILY_GROUPS["fuzzy"])
+    tunable = tunable._replace(
+        raw=jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), tunable.raw)
+    )
+    heldout = next(s for s in scenarios if s.name == "iso_c_heldout")
+    return dict(
+        cfg=cfg,
+        model=model,
+        fmodel=fmodel,
+        vehicle=vehicle,
+        dt=dt,
+        train=train,
+        road_kw=road_kw,
+        key=jax.random.fold_in(key, 0),
+        cost=cost,
+        opt=opt,
+        seed=seed,
+        tunable=tunable,
+        heldout=heldout.roads.astype(jnp.float32),
+    )
+
+
+def heldout_cost(s, params):
+    result = fast.simulate(
+        s["fmodel"],
+        s["vehicle"],
+        fast.fuzzy_controller(),
+        params,
+        s["heldout"],
+        s["dt"],
+        metrics=False,
+        cost=s["cost"],
+    )
+    return float(jnp.mean(result.cost["total"]))
+
+
+def run_variant(s, label, roads_kind, loss_kind, max_steps=None):
+    dt, train = s["dt"], s["train"]
+    if roads_kind == "fast":
+
+        def sample_roads(k):
+            return fast.iso8608_batch(
+                k, train["duration"], dt, train["batch"], dtype=jnp.float32, **s["road_kw"]
+            )
+    else:
+        t_train = road_lib.time_grid(train["duration"], dt, dtype=jnp.float32)
+
+        def sample_roads(k):
+            return road_lib.iso8608_batch(k, t_train, train["batch"], **s["road_kw"]).astype(
+                jnp.float32
+            )
+
+    if loss_kind == "fast":
+        loss = fast.make_loss(
+            s["fmodel"], fast.fuzzy_controller(), s["tunable"], s["vehicle"], dt, s["cost"]
+        )
+    else:
+        loss = make_loss(
+            s["model"], s["seed"].controller, s["tunable"], s["vehicle"], dt, s["cost"]
+        )
+    opt = s["opt"] if max_steps is None else s["opt"]._replace(steps=max_steps)
+    t0 = time.perf_counter()
+    result = tune(
+        s["tunable"], loss, sample_roads, opt, key=s["key"], vehicle=s["vehicle"], label=label[:16]
+    )
+    wall = time.perf_counter() - t0
+    history = result.history
+    first = history[0]["wall_time"]  # includes the compile of the step
+    per_step = (history[-1]["wall_time"] - first) / max(len(history) - 1, 1)
+    return {
+        "row": label,
+        "steps": len(history),
+        "stopped": result.stopped,
+        "wall_s": wall,
+        "first_step_s": first,
+        "per_step_s": per_step,
+        "train_cost_first": history[0]["cost"],
+        "train_cost_last_smoothed": history[-1]["smoothed_cost"],
+        "heldout_cost": heldout_cost(s, result.params),
+        "simulations": len(history) * train["batch"],
+        "raw": jax.tree_util.tree_map(lambda x: np.asarray(x).tolist(), result.raw),
+    }
+
+
+def main():
+    s = setup_config()
+    seed_cost = heldout_cost(s, s["seed"].params)
+    rows = []
+    cap = 20 if OPTS["quick"] else None
+    rows.append(run_variant(s, "fast roads + fast loss", "fast", "fast", max_steps=cap))
+    print({k: v for k, v in rows[-1].items() if k != "raw"}, flush=True)
+    steps = rows[0]["steps"]
+    rows.append(run_variant(s, "fast roads + per-road loss", "fast", "per-road", max_steps=cap))
+    print({k: v for k, v in rows[-1].items() if k != "raw"}, flush=True)
+    partial = run_variant(
+        s,
+        "per-road roads + per-road loss (python -m suspjax.tune)",
+        "per-road",
+        "per-road",
+        max_steps=5 if OPTS["quick"] else 15,
+    )
+    partial["extrapolated_wall_s_to_same_steps"] = (
+        partial["first_step_s"] + (steps - 1) * partial["per_step_s"]
+    )
+    rows.append(partial)
+    print({k: v for k, v in rows[-1].items() if k != "raw"}, flush=True)
+    payload = {"machine": machine(), "options": OPTS, "seed_heldout_cost": seed_cost, "rows": rows}
+    write_json("tuning", payload)
+    print(
+        table(
+            rows,
+            [
+                ("row", "tuner"),
+                ("steps", "steps"),
+                ("stopped", "stop"),
+                ("wall_s", "wall s"),
+                ("first_step_s", "1st step (compile) s"),
+                ("per_step_s", "s/step"),
+                ("heldout_cost", "held-out cost"),
+                ("extrapolated_wall_s_to_same_steps", "extrapolated s"),
+            ],
+        )
+    )
+    print("seed held-out cost:", seed_cost)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,356 @@
+"""Controllers for the batched core, written elementwise over ``(B,)`` arrays.
+
+Same pure-pair shape as :class:`suspjax.controllers.base.Controller`, and the *same
+parameter pytrees* (:class:`~suspjax.controllers.fuzzy.FuzzyParams`,
+:class:`~suspjax.controllers.skyhook.SkyhookParams`,
+:class:`~suspjax.controllers.lqr.LQRParams`, ``()`` for passive), so a parameter set tuned
+with one simulator runs unchanged in the other. The difference is the data layout:
+
+* an observation maps each key of :data:`~suspjax.controllers.base.OBSERVATION_KEYS` to a
+  tuple over the corners of ``(B,)`` arrays (one entry per road);
+* ``apply`` returns the force as a tuple over the corners of ``(B,)`` arrays (N, SPEC sign);
+* parameters are shared by every road, or carry one set per road with the batch axis
+  *last* (the core moves it there), so indexing a parameter from the left (``centres[j]``,
+  ``gain[i, j]``) gives a scalar or a ``(B,)`` array and broadcasts against the state.
+
+The fuzzy inference is the thesis's centre-average in a separable, max-shifted form: with
+``e_ij = exp(log μ_ij − max_j log μ_ij)`` (the largest is 1, so nothing underflows to 0/0)
+
+    y = Σ_{j1, j2} R[j1, j2] e_1j1 e_2j2 / ((Σ_j e_1j) (Σ_j e_2j))
+
+which equals :func:`suspjax.controllers.fuzzy.fuzzy_inference` (the product of
+memberships factorises over the inputs, so the softmax over the 25 rules needs 10
+exponentials, not 25). The shift is a constant of each input and cancels exactly, so it
+carries no gradient (``stop_gradient``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from suspjax.controllers.base import OBSERVATION_KEYS
+from suspjax.controllers.fuzzy import FAR_INPUT_WIDTHS, SIGNS
+from suspjax.controllers.lqr import LQR_STATE_KEYS
+
+
+class FastController(NamedTuple):
+    """``init(params) -> state`` and ``apply(params, observation, state) -> (force, state)``.
+
+    ``observation`` and ``force`` are per-corner tuples of ``(B,)`` arrays (module docstring).
+    """
+
+    init: Callable[[Any], Any]
+    apply: Callable[[Any, dict, Any], tuple[tuple, Any]]
+
+
+def _memoryless_init(params):
+    del params
+    return ()
+
+
+def passive() -> FastController:
+    """``u = 0`` on every corner; params ``()``."""
+
+    def apply(params, observation, state):
+        del params
+        return tuple(jnp.zeros_like(x) for x in observation["susp_deflection"]), state
+
+    return FastController(_memoryless_init, apply)
+
+
+def skyhook() -> FastController:
+    """``u = −c_sky ż_s`` per corner; params :class:`~suspjax.controllers.skyhook.SkyhookParams`.
+
+    ``sky_damping`` is a scalar (every corner), shape ``(n_corners,)`` (one per corner), or
+    with one set per road ``(n_corners, B)`` / ``(B,)`` (batch axis last).
+    """
+
+    def apply(params, observation, state):
+        velocity = observation["body_velocity"]
+        c = jnp.asarray(params.sky_damping)
+        n = len(velocity)
+        per_corner = c.ndim >= 1 and c.shape[0] == n and (c.ndim == 2 or n > 1)
+        forces = tuple(-(c[i] if per_corner else c) * v for i, v in enumerate(velocity))
+        return forces, state
+
+    return FastController(_memoryless_init, apply)
+
+
+def state_feedback() -> FastController:
+    """Full-state LQR ``u = −K x``; params :class:`~suspjax.controllers.lqr.LQRParams`.
+
+    ``x`` per corner is ``[susp_deflection, body_velocity, tire_deflection, wheel_velocity]``
+    (corner 0 first), as :func:`suspjax.controllers.lqr.lqr_state`.
+    """
+
+    def apply(params, observation, state):
+        per_corner = [observation[key] for key in LQR_STATE_KEYS]
+        n = len(per_corner[0])
+        x = [per_corner[q][c] for c in range(n) for q in range(len(LQR_STATE_KEYS))]
+        gain = params.gain
+        forces = []
+        for i in range(n):
+            total = gain[i, 0] * x[0]
+            for j in range(1, len(x)):
+                total = total + gain[i, j] * x[j]
+            forces.append(-total)
+        return tuple(forces), state
+
+    return FastController(_memoryless_init, apply)
+
+
+def _reduce(fn, values):
+    out = values[0]
+    for v in values[1:]:
+        out = fn(out, v)
+    return out
+
+
+def _shifted_memberships(x, centres, widths, n, saturate, dtype):
+    """``[exp(log μ_j(x) − max_j log μ_j(x))]`` for ``j < n`` and their sum."""
+    big = float(np.finfo(dtype).max ** 0.2)
+    c = [centres[j] for j in range(n)]
+    inv = [1.0 / jnp.maximum(jnp.abs(widths[j]), 1.0 / big) for j in range(n)]
+    lo, hi = _reduce(jnp.minimum, c), _reduce(jnp.maximum, c)
+    if saturate:
+        x = jnp.clip(x, lo, hi)
+    else:
+        reach = FAR_INPUT_WIDTHS / _reduce(jnp.minimum, inv)
+        x = jnp.clip(x, lo - reach, hi + reach)
+    logs = []
+    for j in range(n):
+        d = jnp.clip((x - c[j]) * inv[j], -big, big)
+        logs.append(-0.5 * d * d)
+    shift = jax.lax.stop_gradient(_reduce(jnp.maximum, logs))
+    e = [jnp.exp(v - shift) for v in logs]
+    return e, _reduce(jnp.add, e)
+
+
+def _fit(ct, primal):
+    """Sum a per-road cotangent down to a shared (scalar) primal's shape."""
+    return jnp.sum(ct) if jnp.ndim(primal) < jnp.ndim(ct) else ct
+
+
+def _two_input_forward(cs, ws, rules, scales, xs, dtype):
+    """Forward of the 2-input centre-average, with what the hand-written backward needs."""
+    big = float(np.finfo(dtype).max ** 0.2)
+    per_input = []
+    for i in range(2):
+        c, w = cs[i], ws[i]
+        n = len(c)
+        inv = [1.0 / jnp.maximum(jnp.abs(w[j]), 1.0 / big) for j in range(n)]
+        lo, hi = _reduce(jnp.minimum, list(c)), _reduce(jnp.maximum, list(c))
+        raw = xs[i] * scales[i]
+        xt = jnp.clip(raw, lo, hi)
+        d = [(xt - c[j]) * inv[j] for j in range(n)]
+        logs = [-0.5 * v * v for v in d]
+        shift = _reduce(jnp.maximum, logs)
+        e = [jnp.exp(v - shift) for v in logs]
+        norm = 1.0 / _reduce(jnp.add, e)
+        per_input.append(
+            {"p": [v * norm for v in e], "d": d, "inv": inv, "raw": raw, "lo": lo, "hi": hi}
+        )
+    p1, p2 = per_input[0]["p"], per_input[1]["p"]
+    t1 = [_reduce(jnp.add, [rules[j][k] * p2[k] for k in range(len(p2))]) for j in range(len(p1))]
+    y = _reduce(jnp.add, [p1[j] * t1[j] for j in range(len(p1))])
+    return y, (per_input, t1)
+
+
+@jax.custom_vjp
+def _centre_average_2(cs, ws, rules, scales, xs):
+    # Without differentiation: the plain form (one division, the force is one fused loop).
+    dtype = jnp.result_type(*xs)
+    mems, sums = [], []
+    for i in range(2):
+        e, total = _shifted_memberships(xs[i] * scales[i], cs[i], ws[i], len(cs[i]), True, dtype)
+        mems.append(e)
+        sums.append(total)
+    numerator = _reduce(
+        jnp.add,
+        [
+            mems[0][j] * _reduce(jnp.add, [rules[j][k] * mems[1][k] for k in range(len(cs[1]))])
+            for j in range(len(cs[0]))
+        ],
+    )
+    return numerator / (sums[0] * sums[1])
+
+
+def _ca2_fwd(cs, ws, rules, scales, xs):
+    dtype = jnp.result_type(*xs)
+    y, (per_input, t1) = _two_input_forward(cs, ws, rules, scales, xs, dtype)
+    return y, (cs, ws, rules, scales, xs, per_input, t1, y)
+
+
+def _ca2_bwd(res, ct):
+    cs, ws, rules, scales, xs, per_input, t1, y = res
+    dtype = jnp.result_type(*xs)
+    big = float(np.finfo(dtype).max ** 0.2)
+    p1, p2 = per_input[0]["p"], per_input[1]["p"]
+    n1, n2 = len(p1), len(p2)
+    one = 1.0 + 0.0 * jnp.where(jnp.isfinite(ct), ct, 0.0)  # a runtime 1 (see core.simulate)
+
+    def fence(values):
+        return [v / one for v in values]
+
+    p1, p2 = fence(p1), fence(p2)
+    t2 = [_reduce(jnp.add, [rules[j][k] * p1[j] for j in range(n1)]) for k in range(n2)]
+    ct_rules = tuple(
+        tuple(_fit(ct * p1[j] * p2[k], rules[j][k]) for k in range(n2)) for j in range(n1)
+    )
+    # y = Σ_j p_j t_j with p = softmax(log μ): ∂y/∂log μ_j = p_j (t_j − y)
+    g = (
+        fence([ct * p1[j] * (t1[j] - y) for j in range(n1)]),
+        fence([ct * p2[k] * (t2[k] - y) for k in range(n2)]),
+    )
+    ct_cs, ct_ws, ct_scales, ct_xs = [], [], [], []
+    for i in range(2):
+        info, gi = per_input[i], g[i]
+        c, w, d, inv = cs[i], ws[i], info["d"], info["inv"]
+        n = len(c)
+        gd = [gi[j] * d[j] for j in range(n)]  # ∂y/∂(x̃ − c_j) = −gd_j inv_j
+        ct_xt = fence([-_reduce(jnp.add, [gd[j] * inv[j] for j in range(n)])])[0]
+        ct_c = [gd[j] * inv[j] for j in range(n)]
+        ct_w = []
+        for j in range(n):
+            active = jnp.abs(w[j]) > 1.0 / big
+            # inv = 1/|σ|: ∂y/∂σ = g d² inv sign(σ)
+            ct_w.append(_fit(jnp.where(active, gd[j] * d[j] * inv[j] * jnp.sign(w[j]), 0.0), w[j]))
+        raw, lo, hi = info["raw"], info["lo"], info["hi"]
+        inside = (raw > lo) & (raw < hi)
+        ct_raw = jnp.where(inside, ct_xt, 0.0)
+        ct_lo = jnp.where(raw <= lo, ct_xt, 0.0)
+        ct_hi = jnp.where(raw >= hi, ct_xt, 0.0)
+        ct_c = [
+            ct_c[j] + jnp.where(c[j] == lo, ct_lo, 0.0) + jnp.where(c[j] == hi, ct_hi, 0.0)
+            for j in range(n)
+        ]
+        ct_cs.append(tuple(_fit(ct_c[j], c[j]) for j in range(n)))
+        ct_ws.append(tuple(ct_w))
+        ct_scales.append(_fit(ct_raw * xs[i], scales[i]))
+        ct_xs.append(ct_raw * scales[i])
+    return tuple(ct_cs), tuple(ct_ws), ct_rules, tuple(ct_scales), tuple(ct_xs)
+
+
+_centre_average_2.defvjp(_ca2_fwd, _ca2_bwd)
+
+
+def centre_average(
+    params, inputs: Sequence, *, saturate_inputs: bool = True, custom_gradient: bool = True
+):
+    """The crisp centre-average ``y`` (before the gain) for raw inputs ``(x_1, ..., x_k)``.
+
+    Elementwise: each ``x_i`` is an array (``(B,)``); returns the same shape. Equals
+    :func:`suspjax.controllers.fuzzy.fuzzy_inference` (module docstring).
+
+    With ``custom_gradient`` (the default) a two-input system with saturated inputs (the
+    thesis's) is differentiated by a hand-written backward pass (the softmax's
+    ``∂y/∂log μ_j = p_j (t_j − y)`` form, shared terms computed once); otherwise by JAX.
+    Both give the same gradient (tested); docs/PERFORMANCE.md measures the difference.
+    """
+    n_sets = tuple(int(np.shape(c)[0]) for c in params.centres)
+    k = len(n_sets)
+    if len(inputs) != k:
+        raise ValueError(f"the fuzzy params have {k} inputs, got {len(inputs)}")
+    dtype = jnp.result_type(*inputs)
+    scaling = params.input_scaling
+    if k == 2 and saturate_inputs and custom_gradient:
+        # A hand-written backward (docs/PERFORMANCE.md: XLA's fusion of the automatic one
+        # recomputed shared terms into every consumer, 20x the forward's arithmetic).
+        cs = tuple(tuple(params.centres[i][j] for j in range(n_sets[i])) for i in range(2))
+        ws = tuple(tuple(params.widths[i][j] for j in range(n_sets[i])) for i in range(2))
+        rules = tuple(
+            tuple(params.rule_outputs[j, kk] for kk in range(n_sets[1])) for j in range(n_sets[0])
+        )
+        xs = tuple(jnp.asarray(x, dtype) for x in inputs)
+        return _centre_average_2(cs, ws, rules, (scaling[0], scaling[1]), xs)
+    mems, sums = [], []
+    for i in range(k):
+        e, s = _shifted_memberships(
+            inputs[i] * scaling[i],
+            params.centres[i],
+            params.widths[i],
+            n_sets[i],
+            saturate_inputs,
+            dtype,
+        )
+        mems.append(e)
+        sums.append(s)
+    rules = params.rule_outputs
+
+    def contract(prefix, axis):
+        # Σ over the remaining inputs of R[prefix, j, ...] Π e: unrolled (static sizes).
+        if axis == k:
+            return rules[prefix]
+        terms = [mems[axis][j] * contract(prefix + (j,), axis + 1) for j in range(n_sets[axis])]
+        return _reduce(jnp.add, terms)
+
+    return contract((), 0) / _reduce(jnp.multiply, sums)
+
+
+def fuzzy_controller(
+    inputs: Sequence[str] = ("susp_deflection", "susp_velocity"),
+    *,
+    sign: str = "thesis",
+    saturate_inputs: bool = True,
+    custom_gradient: bool = True,
+) -> FastController:
+    """The batched twin of :func:`suspjax.controllers.fuzzy.fuzzy_controller` (same arguments;
+    ``custom_gradient`` as in :func:`centre_average`).
+
+    One inference per corner with the shared :class:`~suspjax.controllers.fuzzy.FuzzyParams`;
+    ``u = −G y`` with ``sign="thesis"`` (the default), ``+G y`` with ``"spec"``.
+    """
+    inputs = tuple(inputs)
+    unknown = [name for name in inputs if name not in OBSERVATION_KEYS]
+    if not inputs or unknown:
+        raise ValueError(
+            f"fuzzy_controller needs observation keys from {sorted(OBSERVATION_KEYS)}, "
+            f"got {list(inputs)}"
+        )
+    if sign not in SIGNS:
+        raise ValueError(f"sign={sign!r} is not one of {SIGNS}")
+    factor = -1.0 if sign == "thesis" else 1.0
+
+    def apply(params, observation, state):
+        n = len(observation[inputs[0]])
+        forces = []
+        for corner in range(n):
+            x = [observation[name][corner] for name in inputs]
+            y = centre_average(
+                params, x, saturate_inputs=saturate_inputs, custom_gradient=custom_gradient
+            )
+            forces.append(factor * params.output_gain * y)
+        return tuple(forces), state
+
+    return FastController(_memoryless_init, apply)
+
+
+def dead_corner(controller: FastController, corner: int) -> FastController:
+    """As :func:`suspjax.controllers.faults.dead_corner`: the force at ``corner`` is 0."""
+    corner = int(corner)
+
+    def apply(params, observation, state):
+        force, state = controller.apply(params, observation, state)
+        if not 0 <= corner < len(force):
+            raise ValueError(f"corner={corner} is not a corner index in 0 … {len(force) - 1}")
+        return tuple(jnp.zeros_like(f) if i == corner else f for i, f in enumerate(force)), state
+
+    return FastController(controller.init, apply)
+
+
+def single_controller(controller: FastController, source_corner: int) -> FastController:
+    """As :func:`suspjax.controllers.faults.single_controller`: one controller fed with
+    ``source_corner``'s observations drives every actuator with its force."""
+    source = int(source_corner)
+
+    def apply(params, observation, state):
+        replicated = {k: tuple(v[source] for _ in v) for k, v in observation.items()}
+        force, state = controller.apply(params, replicated, state)
+        return tuple(force[source] for _ in force), state
+
+    return FastController(controller.init, apply)

@@ -1,0 +1,658 @@
+"""The batched closed loop: RK4, zero-order hold, metrics and cost accumulated in the scan.
+
+Same closed loop as :func:`suspjax.rollout.simulate` + :func:`suspjax.metrics.compute_metrics`
+(+ :func:`suspjax.cost.cost_terms`), restructured for throughput and memory:
+
+* the state is a tuple of ``(B,)`` arrays (:mod:`suspjax.fast.models`), the controller is
+  elementwise (:mod:`suspjax.fast.controllers`): every operation in the time step is a
+  wide elementwise loop over the roads;
+* the metrics are accumulated inside the scan — running sums of squares, maxima, counts,
+  the ISO 2631-1 Wk filter's state, the step-response bookkeeping — so no trajectory is
+  stored unless asked for (``outputs=``); an 8192-road × 5 s batch needs its roads and a
+  few hundred bytes per road;
+* time runs as an outer scan over chunks of ``chunk`` steps and an inner scan inside each
+  chunk: the roads are read chunk by chunk (sliced and transposed to time-major inside the
+  loop, so the caller's ``(B, 2 n_steps + 1, n_corners)`` layout is never copied whole),
+  partial sums are added per chunk (two-level summation: better float32 accuracy), and in
+  reverse mode ``jax.checkpoint`` keeps only each step's carry (``checkpoint="step"``) or
+  only the chunk boundaries (``"chunk"``, ``"both"``: ``O(B × chunk)`` memory instead of
+  ``O(B × n_steps)``).
+
+Accumulation order differs from the per-road code, so results agree to rounding (tested in
+float64 against the per-road simulator, metrics and cost).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from suspjax.cost import TERMS, CostSpec
+from suspjax.fast.controllers import FastController
+from suspjax.fast.models import FastModel, rk4
+from suspjax.iso2631 import _normal_form
+from suspjax.metrics import METRICS, ONSET_TOLERANCE, SETTLING_BAND, _names
+from suspjax.rollout import DIVERGENCE_THRESHOLD
+
+#: Per-corner signals an observation offers (the front axle adds ``roll``/``roll_rate``).
+_OBSERVED = (
+    "susp_deflection",
+    "susp_velocity",
+    "body_displacement",
+    "body_velocity",
+    "body_acc",
+    "wheel_velocity",
+    "tire_deflection",
+)
+
+
+class FastResult(NamedTuple):
+    """What :func:`simulate` returns; every entry has a leading road axis ``B``.
+
+    Attributes:
+        metrics: ``{name: (B,)}`` with the names of :func:`suspjax.metrics.metric_names`,
+            or ``None`` with ``metrics=False``.
+        cost: ``{term: (B,)}`` with :data:`suspjax.cost.TERMS` and ``"total"`` (the
+            per-road values of :func:`suspjax.cost.cost_terms`), or ``None`` without ``cost``.
+        final_state: ``(B, n_state)``, the state at ``t = n_steps dt``.
+        diverged: ``(B,)`` bool, as :attr:`suspjax.rollout.SimResult.diverged`.
+        divergence_step: ``(B,)`` int, first bad sample (``n_steps`` if none).
+        outputs: the requested signals, ``{name: (B, n_steps, n_corners)}`` for per-corner
+            ones and ``(B, n_steps)`` for whole-body ones (``roll`` ...), or ``None``.
+    """
+
+    metrics: dict | None
+    cost: dict | None
+    final_state: jnp.ndarray
+    diverged: jnp.ndarray
+    divergence_step: jnp.ndarray
+    outputs: dict | None
+
+
+def _observation(sig: dict, n_corners: int) -> dict:
+    obs = {k: sig[k] for k in _OBSERVED}
+    for key in ("roll", "roll_rate"):
+        value = sig.get(key)
+        if value is None:
+            value = jnp.zeros_like(sig["susp_deflection"][0])
+        obs[key] = (value,) * n_corners
+    return obs
+
+
+def _batch_last(tree):
+    return jax.tree_util.tree_map(lambda x: jnp.moveaxis(jnp.asarray(x), 0, -1), tree)
+
+
+def pick_chunk(n_steps: int, chunk: int) -> int:
+    """The chunk length used for ``n_steps``: the divisor of ``n_steps`` nearest to ``chunk``
+    within ``[chunk / 2, 2 chunk]``, else ``chunk`` (the remainder runs as a second scan)."""
+    chunk = max(1, min(int(chunk), n_steps))
+    best = None
+    for k in range(max(1, chunk // 2), min(n_steps, 2 * chunk) + 1):
+        if n_steps % k == 0 and (best is None or abs(k - chunk) < abs(best - chunk)):
+            best = k
+    return best or chunk
+
+
+class _Accumulator:
+    """Running statistics of one run (static description + per-step update)."""
+
+    def __init__(self, *, metrics, cost, step_like, k_metrics, k_cost, n_corners, has_roll):
+        self.metrics, self.cost, self.step_like = metrics, cost, step_like
+        self.k_metrics, self.k_cost = k_metrics, k_cost
+        self.n, self.has_roll = n_corners, has_roll
+        self.share = False
+        kinds = {}
+        corners = range(n_corners)
+        if metrics:
+            for name in ("ss_acc", "ss_wk", "ss_defl", "ss_tire", "ss_force"):
+                kinds.update({(name, c): "sum" for c in corners})
+            for name in ("n_over", "n_lift", "s_power"):
+                kinds.update({(name, c): "sum" for c in corners})
+            for name in ("max_acc", "max_defl", "max_force"):
+                kinds.update({(name, c): "max" for c in corners})
+            if has_roll:
+                kinds[("ss_roll", 0)] = "sum"
+                kinds[("ss_roll_rate", 0)] = "sum"
+            if step_like:
+                kinds.update({("last_out", c): "max" for c in corners})
+                kinds.update({("excursion", c): "max" for c in corners})
+        if cost is not None:
+            self.share = metrics and k_cost == k_metrics
+            names = ("pen_travel", "pen_force")
+            if not self.share:
+                names += ("c_wk", "c_tire", "c_defl", "c_force")
+            for name in names:
+                kinds.update({(name, c): "sum" for c in corners})
+        self.kinds = kinds
+
+    def identity(self, like):
+        out = {}
+        for key in self.kinds:
+            if key[0] == "last_out":
+                out[key] = jnp.full(like.shape, -1, jnp.int32)
+            elif key[0] == "excursion":
+                out[key] = jnp.full_like(like, -np.finfo(like.dtype).max)
+            else:
+                out[key] = jnp.zeros_like(like)
+        return out
+
+    def combine(self, acc, new):
+        return {
+            key: (acc[key] + new[key]) if kind == "sum" else jnp.maximum(acc[key], new[key])
+            for key, kind in self.kinds.items()
+        }
+
+    def update(self, acc, sig, wk, k, ctx):
+        """Add step ``k``'s contributions (``wk``: the Wk-weighted acceleration per corner)."""
+        out = dict(acc)
+
+        def window(k0):
+            return None if k0 == 0 else (k >= k0)
+
+        def masked(x, mask, fill=0.0):
+            return x if mask is None else jnp.where(mask, x, fill)
+
+        acc_sig, defl, force = sig["body_acc"], sig["susp_deflection"], sig["force"]
+        tire, sv = sig["tire_load"], sig["susp_velocity"]
+        if self.metrics:
+            m = window(self.k_metrics)
+            for c in range(self.n):
+                a, d, u = acc_sig[c], defl[c], force[c]
+                ratio = tire[c] * ctx["inv_static"][c]
+                out["ss_acc", c] = acc["ss_acc", c] + masked(a * a, m)
+                out["ss_wk", c] = acc["ss_wk", c] + masked(wk[c] * wk[c], m)
+                out["ss_defl", c] = acc["ss_defl", c] + masked(d * d, m)
+                out["ss_tire", c] = acc["ss_tire", c] + masked(ratio * ratio, m)
+                out["ss_force", c] = acc["ss_force", c] + masked(u * u, m)
+                over = (jnp.abs(d) > ctx["travel_limit"][c]).astype(a.dtype)
+                lift = (ctx["static"][c] + tire[c] <= ctx["lift_threshold"]).astype(a.dtype)
+                out["n_over", c] = acc["n_over", c] + masked(over, m)
+                out["n_lift", c] = acc["n_lift", c] + masked(lift, m)
+                out["s_power", c] = acc["s_power", c] + masked(jnp.maximum(u * sv[c], 0.0), m)
+                out["max_acc", c] = jnp.maximum(acc["max_acc", c], masked(jnp.abs(a), m))
+                out["max_defl", c] = jnp.maximum(acc["max_defl", c], masked(jnp.abs(d), m))
+                out["max_force", c] = jnp.maximum(acc["max_force", c], masked(jnp.abs(u), m))
+                if self.step_like:
+                    err = sig["body_displacement"][c] - ctx["reference"][c]
+                    outside = jnp.abs(err) > ctx["band"]
+                    out["last_out", c] = jnp.where(outside, k, acc["last_out", c])
+                    out["excursion", c] = jnp.maximum(
+                        acc["excursion", c], ctx["direction"][c] * err
+                    )
+            if self.has_roll:
+                r, rr = sig["roll"], sig["roll_rate"]
+                out["ss_roll", 0] = acc["ss_roll", 0] + masked(r * r, m)
+                out["ss_roll_rate", 0] = acc["ss_roll_rate", 0] + masked(rr * rr, m)
+        if self.cost is not None:
+            m = window(self.k_cost)
+            spec = self.cost
+            for c in range(self.n):
+                d, u = defl[c], force[c]
+                ot = jax.nn.relu(jnp.abs(d) - spec.travel_limit)
+                of = jax.nn.relu(jnp.abs(u) - spec.force_limit)
+                out["pen_travel", c] = acc["pen_travel", c] + masked(ot * ot, m)
+                out["pen_force", c] = acc["pen_force", c] + masked(of * of, m)
+                if not self.share:
+                    ratio = tire[c] * ctx["inv_static"][c]
+                    out["c_wk", c] = acc["c_wk", c] + masked(wk[c] * wk[c], m)
+                    out["c_tire", c] = acc["c_tire", c] + masked(ratio * ratio, m)
+                    out["c_defl", c] = acc["c_defl", c] + masked(d * d, m)
+                    out["c_force", c] = acc["c_force", c] + masked(u * u, m)
+        return out
+
+
+def _safe_sqrt(mean_square):
+    positive = mean_square > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, mean_square, 1.0)), 0.0)
+
+
+def _finish_metrics(acc, corner_names, n_steps, k0, dt, ctx, has_roll, step_like):
+    n = len(corner_names)
+    count = float(n_steps - k0)
+    per = {}
+    for c in range(n):
+        per[c] = {
+            "rms_body_acc": _safe_sqrt(acc["ss_acc", c] / count),
+            "rms_body_acc_wk": _safe_sqrt(acc["ss_wk", c] / count),
+            "peak_body_acc": acc["max_acc", c],
+            "rms_susp_travel": _safe_sqrt(acc["ss_defl", c] / count),
+            "max_susp_travel": acc["max_defl", c],
+            "time_over_travel_limit": dt * acc["n_over", c],
+            "rms_tire_load_ratio": _safe_sqrt(acc["ss_tire", c] / count),
+            "liftoff_time": dt * acc["n_lift", c],
+            "rms_force": _safe_sqrt(acc["ss_force", c] / count),
+            "peak_force": acc["max_force", c],
+            "mean_power": acc["s_power", c] / count,
+        }
+        if step_like:
+            last = acc["last_out", c]
+            span = jnp.maximum(last - ctx["onset"], 0).astype(ctx["band"].dtype) * dt
+            per[c]["settling_time"] = jnp.where(last >= 0, span, 0.0)
+            ref = ctx["reference"][c]
+            applicable = jnp.abs(ref) > ctx["band"]
+            magnitude = jnp.where(applicable, jnp.abs(ref), 1.0)
+            excursion = jnp.maximum(acc["excursion", c], 0.0)
+            per[c]["overshoot"] = jnp.where(applicable, 100.0 * excursion / magnitude, 0.0)
+    whole = {}
+    if has_roll:
+        whole["rms_roll"] = _safe_sqrt(acc["ss_roll", 0] / count)
+        whole["rms_roll_rate"] = _safe_sqrt(acc["ss_roll_rate", 0] / count)
+    out = {}
+    for name, info in METRICS.items():
+        if info.per_corner and name in per[0]:
+            for c, corner in enumerate(corner_names):
+                out[f"{name}_{corner}" if corner else name] = per[c][name]
+        elif name in whole:
+            out[name] = whole[name]
+    return out
+
+
+def _finish_cost(acc, n, n_steps, k0, spec: CostSpec, share: bool):
+    count = float(n_steps - k0)
+    keys = (
+        ("ss_wk", "ss_tire", "ss_defl", "ss_force")
+        if share
+        else ("c_wk", "c_tire", "c_defl", "c_force")
+    )
+
+    def corner_mean(name, fn):
+        return sum(fn(acc[name, c]) for c in range(n)) / n
+
+    def rms(name):
+        return corner_mean(name, lambda s: _safe_sqrt(s / count))
+
+    ref, w = spec.references, spec.weights
+    terms = {
+        "ride": w.ride * rms(keys[0]) / ref.ride,
+        "handling": w.handling * rms(keys[1]) / ref.handling,
+        "travel": w.travel * rms(keys[2]) / ref.travel,
+        "effort": w.effort * rms(keys[3]) / ref.force_scale,
+        "travel_penalty": w.travel_penalty
+        * corner_mean("pen_travel", lambda s: s / count)
+        / spec.travel_limit**2,
+        "force_penalty": w.force_penalty
+        * corner_mean("pen_force", lambda s: s / count)
+        / spec.force_limit**2,
+    }
+    terms["total"] = sum(terms[t] for t in TERMS)
+    return terms
+
+
+def _skip_steps(skip, dt, n_steps, what):
+    k0 = int(round(float(skip) / float(dt)))
+    if k0 < 0 or k0 >= n_steps:
+        raise ValueError(
+            f"{what}={skip} s is {k0} samples; it must be >= 0 and leave at least one of the "
+            f"{n_steps} samples"
+        )
+    return k0
+
+
+def _simulate_block(
+    model: FastModel,
+    vehicle: Any,
+    controller: FastController,
+    controller_params: Any,
+    roads: jnp.ndarray,
+    dt: float,
+    *,
+    metrics: bool = True,
+    travel_limit: float | Any = 0.1,
+    step_like: bool = False,
+    skip: float = 0.0,
+    cost: CostSpec | None = None,
+    outputs: tuple[str, ...] = (),
+    batch_params: bool = False,
+    chunk: int = 100,
+    checkpoint: str | None = "step",
+    unroll: int = 1,
+    fence: bool = True,
+) -> FastResult:
+    """Simulate a batch of roads in closed loop and score it without storing trajectories.
+
+    Pure: ``jit``, ``grad`` and shard it as you need (everything but the arrays is static).
+
+    Args:
+        model: a :class:`~suspjax.fast.models.FastModel`.
+        vehicle: its parameter pytree; each leaf a scalar or ``(B,)`` (one vehicle per road).
+        controller: a :class:`~suspjax.fast.controllers.FastController`.
+        controller_params: its parameter pytree (the per-road controller's type).
+        roads: ``(B, 2 n_steps + 1, n_corners)``, m, sampled every ``dt / 2`` (as
+            :func:`suspjax.rollout.simulate_batch`).
+        dt: step, s.
+        metrics: accumulate every metric of :func:`suspjax.metrics.compute_metrics`.
+        travel_limit, step_like, skip: as :func:`suspjax.metrics.compute_metrics`.
+        cost: accumulate the tuning cost's terms (:func:`suspjax.cost.cost_terms`) with its
+            own ``skip`` window.
+        outputs: names of per-step signals to return in full (``"body_acc"``, ``"force"``
+            ... any key of the per-road model's outputs); empty by default (no trajectory).
+        batch_params: ``controller_params`` carries a leading road axis (one set per road).
+        chunk: steps per chunk (see the module docstring; the nearest divisor of
+            ``n_steps`` is used, see :func:`pick_chunk`).
+        checkpoint: what reverse mode stores: ``"step"`` (default) only each step's carry
+            (the step is recomputed in the backward pass), ``"chunk"`` only each chunk's
+            first carry (the chunk is recomputed, storing its steps), ``"both"`` (chunk
+            boundaries, then per step: the least memory, one more forward), ``None``
+            every intermediate of every step.
+        unroll: inner-scan unroll factor.
+
+    Returns:
+        A :class:`FastResult`.
+    """
+    roads = jnp.asarray(roads)
+    n_c = model.n_corners
+    if roads.ndim != 3 or roads.shape[2] != n_c or roads.shape[1] % 2 != 1:
+        raise ValueError(f"roads must have shape (B, 2 * n_steps + 1, {n_c}), got {roads.shape}")
+    batch, n_steps = roads.shape[0], (roads.shape[1] - 1) // 2
+    dtype = roads.dtype
+    k_metrics = _skip_steps(skip, dt, n_steps, "skip")
+    k_cost = _skip_steps(cost.skip, dt, n_steps, "cost.skip") if cost is not None else 0
+    params = _batch_last(controller_params) if batch_params else controller_params
+
+    zero = jnp.zeros((batch,), dtype)
+    probe = model.signals(vehicle, model.initial_state(batch, dtype), (zero,) * n_c, (zero,) * n_c)
+    has_roll = "roll" in probe
+    for name in outputs:
+        if name not in probe:
+            raise ValueError(f"unknown output {name!r}; allowed: {sorted(probe)}")
+
+    static = tuple(jnp.asarray(s, dtype) for s in model.static_tire_load(vehicle))
+    limit = jnp.broadcast_to(jnp.asarray(travel_limit, dtype), (n_c,))
+    smoothing = jnp.asarray(getattr(vehicle, "liftoff_smoothing", 0.0), dtype)
+    ctx = {
+        "static": static,
+        "inv_static": tuple(1.0 / s for s in static),
+        "travel_limit": tuple(limit[c] for c in range(n_c)),
+        "lift_threshold": math.log(2.0) * smoothing,
+    }
+    if step_like and metrics:
+        samples = roads[:, 0:-1:2, :]  # the road at t_k, as the per-road outputs see it
+        scale = jnp.max(jnp.abs(samples), axis=(1, 2))
+        moved = jnp.any(
+            jnp.abs(samples - samples[:, :1, :]) > ONSET_TOLERANCE * scale[:, None, None], axis=2
+        )
+        reference = roads[:, 2 * n_steps - 2, :]
+        ctx.update(
+            onset=jnp.argmax(moved, axis=1).astype(jnp.int32),
+            band=SETTLING_BAND * scale,
+            reference=tuple(reference[:, c] for c in range(n_c)),
+            direction=tuple(jnp.sign(reference[:, c]) for c in range(n_c)),
+        )
+    accumulator = _Accumulator(
+        metrics=metrics,
+        cost=cost,
+        step_like=step_like and metrics,
+        k_metrics=k_metrics,
+        k_cost=k_cost,
+        n_corners=n_c,
+        has_roll=has_roll,
+    )
+    sections = _normal_form(float(dt))
+    use_fence = fence
+    # A runtime 1 (XLA cannot fold it): dividing by it is an identity in value that XLA
+    # treats as expensive, so it materialises the value once instead of recomputing it.
+    first = roads[0, 0, 0]
+    one = 1.0 + 0.0 * jnp.where(jnp.isfinite(first), first, 0.0)
+
+    def fence_fn(values):
+        return tuple(v / one for v in values)
+
+    def step(carry, xs):
+        state, ctrl_state, held, wk_state, acc, first_bad = carry
+        r0, r_half, r1, k = xs
+        r0, r_half, r1 = (tuple(r[c] for c in range(n_c)) for r in (r0, r_half, r1))
+        fz = fence_fn if use_fence else None
+        aux = model.prepare(vehicle, state, fz)
+        obs = _observation(model.signals(vehicle, state, held, r0, fz, aux), n_c)
+        command, ctrl_state = controller.apply(params, obs, ctrl_state)
+        command = tuple(jnp.asarray(u, dtype) for u in command)
+        sig = model.signals(vehicle, state, command, r0, fz, aux)
+        if use_fence:
+            sig = {k: fz(v) if isinstance(v, tuple) else fz((v,))[0] for k, v in sig.items()}
+        wk_out, new_wk = [], []
+        for c in range(n_c):
+            u = sig["body_acc"][c]
+            for i, (sigma, omega, c1, c2, d) in enumerate(sections):
+                x1, x2 = wk_state[c][2 * i], wk_state[c][2 * i + 1]
+                y = c1 * x1 + c2 * x2 + d * u
+                new_wk.append((sigma * x1 - omega * x2 + u, omega * x1 + sigma * x2))
+                u = y
+            wk_out.append(u)
+        new_wk = tuple(
+            tuple(v for pair in new_wk[c * len(sections) : (c + 1) * len(sections)] for v in pair)
+            for c in range(n_c)
+        )
+        acc = accumulator.update(acc, sig, wk_out, k, ctx)
+        magnitude = jnp.abs(state[0])
+        for s in state[1:]:
+            magnitude = jnp.maximum(magnitude, jnp.abs(s))
+        healthy = magnitude < DIVERGENCE_THRESHOLD  # False for NaN too
+        first_bad = jnp.minimum(first_bad, jnp.where(healthy, n_steps, k))
+
+        def derivative(s, r):
+            return model.derivative(vehicle, s, command, r, fz, aux)
+
+        new_state = rk4(derivative, state, dt, r0, r_half, r1, fence=fz)
+        ys = {name: sig[name] for name in outputs}
+        return (new_state, ctrl_state, command, new_wk, acc, first_bad), ys
+
+    step_fn = step
+    if checkpoint in ("step", "both"):
+        step_fn = jax.checkpoint(step, prevent_cse=False)
+
+    def run_steps(carry, start, length):
+        seg = jax.lax.dynamic_slice_in_dim(roads, 2 * start, 2 * length + 1, axis=1)
+        seg = jnp.moveaxis(seg, 0, -1)  # (2 length + 1, n_corners, B): time-major
+        ks = start + jnp.arange(length, dtype=jnp.int32)
+        state, ctrl_state, held, wk_state, totals, first_bad = carry
+        inner0 = (state, ctrl_state, held, wk_state, accumulator.identity(zero), first_bad)
+        (state, ctrl_state, held, wk_state, part, first_bad), ys = jax.lax.scan(
+            step_fn, inner0, (seg[0:-1:2], seg[1::2], seg[2::2], ks), unroll=unroll
+        )
+        totals = accumulator.combine(totals, part)
+        return (state, ctrl_state, held, wk_state, totals, first_bad), ys
+
+    k_len = pick_chunk(n_steps, chunk)
+    n_chunks, rest = divmod(n_steps, k_len)
+
+    def chunk_body(carry, index):
+        return run_steps(carry, index * k_len, k_len)
+
+    remat_chunks = checkpoint in ("chunk", "both")
+    if remat_chunks:
+        chunk_body = jax.checkpoint(chunk_body)
+    wk0 = tuple(tuple(zero for _ in range(2 * len(sections))) for _ in range(n_c))
+    carry = (
+        model.initial_state(batch, dtype),
+        controller.init(params),
+        (zero,) * n_c,
+        wk0,
+        accumulator.identity(zero),
+        jnp.full((batch,), n_steps, jnp.int32),
+    )
+    carry, ys = jax.lax.scan(chunk_body, carry, jnp.arange(n_chunks, dtype=jnp.int32))
+    ys = jax.tree_util.tree_map(lambda y: y.reshape((n_chunks * k_len,) + y.shape[2:]), ys)
+    if rest:
+        tail_body = jax.checkpoint(run_steps, static_argnums=(2,)) if remat_chunks else run_steps
+        carry, ys_rest = tail_body(carry, n_chunks * k_len, rest)
+        ys = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), ys, ys_rest)
+    final_state, _, _, _, acc, first_bad = carry
+
+    magnitude = jnp.abs(final_state[0])
+    for s in final_state[1:]:
+        magnitude = jnp.maximum(magnitude, jnp.abs(s))
+    diverged = (first_bad < n_steps) | ~(magnitude < DIVERGENCE_THRESHOLD)
+
+    metric_values = None
+    if metrics:
+        metric_values = _finish_metrics(
+            acc, model.corner_names, n_steps, k_metrics, dt, ctx, has_roll, step_like
+        )
+    cost_values = None
+    if cost is not None:
+        cost_values = _finish_cost(acc, n_c, n_steps, k_cost, cost, accumulator.share)
+    out = None
+    if outputs:
+        out = {}
+        for name in outputs:
+            y = ys[name]
+            if isinstance(y, tuple):
+                out[name] = jnp.stack([jnp.moveaxis(v, 0, 1) for v in y], axis=-1)
+            else:
+                out[name] = jnp.moveaxis(y, 0, 1)
+    return FastResult(
+        metric_values,
+        cost_values,
+        jnp.stack(final_state, axis=-1),
+        diverged,
+        first_bad,
+        out,
+    )
+
+
+def _metric_names(model, dtype, step_like):
+    zero = jnp.zeros((1,), dtype)
+    n_c = model.n_corners
+    probe = model.signals(
+        model.default_params(), model.initial_state(1, dtype), (zero,) * n_c, (zero,) * n_c
+    )
+    return _names(model.corner_names, "roll" in probe, step_like)
+
+
+#: Roads per block on CPU (``block_size="auto"``): each block's working set (a few hundred
+#: ``(block,)`` arrays) stays in the core's caches; measured in docs/PERFORMANCE.md.
+CPU_BLOCK = 1024
+
+
+def _resolve_block(block_size, batch):
+    if block_size == "auto":
+        block_size = CPU_BLOCK if jax.default_backend() == "cpu" else None
+    if block_size is None or batch <= int(block_size):
+        return None
+    return int(block_size)
+
+
+def simulate(
+    model: FastModel,
+    vehicle: Any,
+    controller: FastController,
+    controller_params: Any,
+    roads: jnp.ndarray,
+    dt: float,
+    *,
+    metrics: bool = True,
+    travel_limit: float | Any = 0.1,
+    step_like: bool = False,
+    skip: float = 0.0,
+    cost: CostSpec | None = None,
+    outputs: tuple[str, ...] = (),
+    batch_params: bool = False,
+    chunk: int = 100,
+    checkpoint: str | None = "step",
+    unroll: int = 1,
+    fence: bool = True,
+    block_size: int | None | str = "auto",
+) -> FastResult:
+    """Simulate a batch of roads in closed loop and score it without storing trajectories.
+
+    Pure: ``jit``, ``grad`` and shard it as you need (the options are static).
+
+    Args:
+        model: a :class:`~suspjax.fast.models.FastModel`.
+        vehicle: its parameter pytree; each leaf a scalar or ``(B,)`` (one vehicle per road).
+        controller: a :class:`~suspjax.fast.controllers.FastController`.
+        controller_params: its parameter pytree (the per-road controller's type).
+        roads: ``(B, 2 n_steps + 1, n_corners)``, m, sampled every ``dt / 2`` (as
+            :func:`suspjax.rollout.simulate_batch`).
+        dt: step, s.
+        metrics: accumulate every metric of :func:`suspjax.metrics.compute_metrics`.
+        travel_limit, step_like, skip: as :func:`suspjax.metrics.compute_metrics`.
+        cost: accumulate the tuning cost's terms (:func:`suspjax.cost.cost_terms`, its own
+            ``skip`` window).
+        outputs: names of per-step signals to return in full (``"body_acc"``, ``"force"``
+            ... any key of the per-road model's outputs); none by default (no trajectory).
+        batch_params: ``controller_params`` carries a leading road axis (one set per road).
+        chunk: steps per chunk (module docstring; the nearest divisor of ``n_steps`` is
+            used, :func:`pick_chunk`).
+        checkpoint: what reverse mode stores: ``"step"`` (default) only each step's carry
+            (the step is recomputed in the backward pass), ``"chunk"`` only each chunk's
+            first carry (the chunk is recomputed, storing its steps), ``"both"`` (chunk
+            boundaries, then per step: the least memory, one more forward), ``None``
+            every intermediate of every step.
+        unroll: inner-scan unroll factor.
+        fence: compute each shared intermediate of the step once (see below).
+        block_size: roads simulated together; a larger batch runs block after block
+            (``lax.map``), which keeps a block's working set in cache. ``"auto"``:
+            :data:`CPU_BLOCK` on CPU, the whole batch elsewhere; ``None``: the whole batch.
+
+    Why ``fence``: XLA fuses elementwise chains into loops and *recomputes* a shared
+    cheap intermediate in every loop that consumes it; across the four RK4 stages, the
+    signals and the accumulators that multiplied the step's arithmetic 3-5 times
+    (docs/PERFORMANCE.md). With ``fence`` the stage derivatives, the per-stage trig and
+    corner forces and the step's signals are divided by a runtime 1, which is exact and
+    which XLA does not duplicate, so each is computed once.
+
+    Returns:
+        A :class:`FastResult`.
+    """
+    options = dict(
+        metrics=metrics,
+        travel_limit=travel_limit,
+        step_like=step_like,
+        skip=skip,
+        cost=cost,
+        outputs=tuple(outputs),
+        batch_params=batch_params,
+        chunk=chunk,
+        checkpoint=checkpoint,
+        unroll=unroll,
+        fence=fence,
+    )
+    roads = jnp.asarray(roads)
+    batch = roads.shape[0] if roads.ndim == 3 else 0
+    block = _resolve_block(block_size, batch)
+    if block is None:
+        return _simulate_block(model, vehicle, controller, controller_params, roads, dt, **options)
+    n_blocks = -(-batch // block)
+    size = n_blocks * block
+
+    def split(x):
+        x = jnp.asarray(x)
+        if size > batch:
+            x = jnp.concatenate([x, jnp.repeat(x[-1:], size - batch, axis=0)])
+        return x.reshape((n_blocks, block) + x.shape[1:])
+
+    leaves, treedef = jax.tree_util.tree_flatten(vehicle)
+    per_road = [i for i, x in enumerate(leaves) if np.ndim(x) >= 1 and np.shape(x)[0] == batch]
+    mapped = (
+        split(roads),
+        [split(leaves[i]) for i in per_road],
+        jax.tree_util.tree_map(split, controller_params) if batch_params else None,
+    )
+
+    def one_block(args):
+        block_roads, block_leaves, block_params = args
+        new_leaves = list(leaves)
+        for i, x in zip(per_road, block_leaves, strict=True):
+            new_leaves[i] = x
+        block_vehicle = jax.tree_util.tree_unflatten(treedef, new_leaves)
+        params = block_params if batch_params else controller_params
+        return _simulate_block(model, block_vehicle, controller, params, block_roads, dt, **options)
+
+    result = jax.lax.map(one_block, mapped)
+    result = jax.tree_util.tree_map(lambda y: y.reshape((size,) + y.shape[2:])[:batch], result)
+
+    # Pytree dicts come back key-sorted: restore the documented order.
+    def reorder(values, names):
+        return None if values is None else {k: values[k] for k in names}
+
+    return result._replace(
+        metrics=reorder(result.metrics, _metric_names(model, roads.dtype, step_like)),
+        cost=reorder(result.cost, (*TERMS, "total")),
+        outputs=reorder(result.outputs, tuple(outputs)),
+    )

@@ -1,0 +1,328 @@
+"""Vehicle models written over batches: the state is a tuple of ``(B,)`` arrays.
+
+The same equations as :mod:`suspjax.models` (SPEC §3; the tests check them against each
+other), written so that every operation is elementwise on arrays of shape ``(B,)`` (one
+entry per road): no small inner axes, no stacks, concatenates or reductions inside the
+time step. That is what lets XLA compile the closed-loop step into a few wide loops
+(docs/PERFORMANCE.md explains why the per-road form under ``vmap`` levels off).
+
+A :class:`FastModel` has the same static facts as :class:`suspjax.models.Model` and
+takes the same parameter pytrees (:class:`~suspjax.models.FrontAxleParams`,
+:class:`~suspjax.models.QuarterCarParams`); each parameter may be a scalar or an array
+of shape ``(B,)`` (one vehicle per road). Forces, roads and per-corner signals are tuples
+over the corners (left, right on the front axle).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from suspjax.fast.trig import sincos
+from suspjax.models.base import FORCE_LIMIT_MODES, GRAVITY
+from suspjax.models.front_axle import FrontAxleParams
+from suspjax.models.quarter_car import QuarterCarParams
+
+TRIG_MODES = ("increment", "poly", "xla")
+
+
+class FastModel(NamedTuple):
+    """A batched vehicle model (see the module docstring).
+
+    Attributes:
+        name: ``"front_axle"`` or ``"quarter_car"``.
+        corner_names: as :attr:`suspjax.models.Model.corner_names`.
+        state_names: names of the state tuple's entries (as the per-road model's).
+        default_params: ``() -> params`` with the seed document's values.
+        derivative: ``(params, state, command, road, fence, aux) -> d state/dt`` (tuples);
+            ``fence`` (or ``None``) marks values to compute once (see
+            :func:`suspjax.fast.core.simulate`), ``aux`` is what ``prepare`` returned.
+        signals: ``(params, state, command, road, fence, aux) -> dict``: the per-corner outputs of
+            :meth:`suspjax.models.Model.outputs` as tuples over the corners, and the
+            whole-body ones (``heave``, ``roll``, ``roll_rate`` ...) as arrays.
+        static_tire_load: ``params -> tuple`` of the static tire load per corner, N.
+        prepare: ``(params, state, fence) -> aux``, once per step before the RK4 stages
+            (the front axle's ``sin``/``cos`` of the step's roll angle), or ``None``.
+    """
+
+    name: str
+    corner_names: tuple[str, ...]
+    state_names: tuple[str, ...]
+    default_params: Callable[[], Any]
+    derivative: Callable
+    signals: Callable
+    static_tire_load: Callable
+    prepare: Callable
+
+    @property
+    def n_corners(self) -> int:
+        return len(self.corner_names)
+
+    @property
+    def n_state(self) -> int:
+        return len(self.state_names)
+
+    def initial_state(self, batch: int, dtype) -> tuple:
+        """Static equilibrium: a tuple of ``n_state`` zero arrays of shape ``(batch,)``."""
+        return tuple(jnp.zeros((batch,), dtype) for _ in self.state_names)
+
+
+def _limit(command, limit, mode):
+    if mode is None:
+        return command
+    if mode == "clip":
+        return jnp.clip(command, -limit, limit)
+    width = 0.02 * limit
+    return (
+        -limit
+        + width * jax.nn.softplus((command + limit) / width)
+        - width * jax.nn.softplus((command - limit) / width)
+    )
+
+
+def _tire(k_t, deflection, static, liftoff, width):
+    dynamic = -k_t * deflection
+    if not liftoff:
+        return dynamic
+    return width * jax.nn.softplus((static + dynamic) / width) - static
+
+
+def _check_options(force_limit, trig):
+    if force_limit not in FORCE_LIMIT_MODES:
+        raise ValueError(f"force_limit={force_limit!r} is not one of {FORCE_LIMIT_MODES}")
+    if trig not in TRIG_MODES:
+        raise ValueError(f"trig={trig!r} is not one of {TRIG_MODES}")
+
+
+def front_axle(
+    *,
+    linear: bool = False,
+    tire_liftoff: bool = False,
+    force_limit: str | None = None,
+    actuator_lag: bool = False,
+    trig: str = "poly",
+) -> FastModel:
+    """The batched front axle (SPEC §3.2), the options of :func:`suspjax.front_axle`.
+
+    Args:
+        linear, tire_liftoff, force_limit, actuator_lag: as :func:`suspjax.front_axle`.
+        trig: how ``sin φ``, ``cos φ`` are computed (docs/PERFORMANCE.md measures each):
+            ``"poly"`` (default) — from arithmetic at every RK4 stage
+            (:func:`suspjax.fast.trig.sincos`, a few ulp from ``jnp.sin``);
+            ``"increment"`` — :func:`~suspjax.fast.trig.sincos` once per step, and at the
+            stages the angle-addition formula with a Taylor series in the stage's small
+            increment ``δ = φ_stage − φ_step`` (terms to ``δ⁷``: exact to float64 rounding
+            for ``|δ| < 0.1`` rad, i.e. roll rates below 100 rad/s at ``dt = 1e-3``; fewer
+            flops, but measured slower); ``"xla"`` — ``jnp.sin``/``jnp.cos``.
+    """
+    _check_options(force_limit, trig)
+
+    def static_tire_load(p):
+        track = p.half_track_left + p.half_track_right
+        body = p.sprung_mass * GRAVITY
+        return (
+            body * p.half_track_right / track + p.unsprung_mass_left * GRAVITY,
+            body * p.half_track_left / track + p.unsprung_mass_right * GRAVITY,
+        )
+
+    def trig_of(phi):
+        if linear:
+            return phi, None
+        if trig == "xla":
+            return jnp.sin(phi), jnp.cos(phi)
+        return sincos(phi)  # "poly", and "increment" at the step's start
+
+    def prepare(p, state, fence=None):
+        """sin/cos of the step's initial roll angle, shared by the RK4 stages."""
+        if linear or trig != "increment":
+            return None
+        s, c = trig_of(state[1])
+        if fence is not None:
+            s, c = fence((s, c))
+        return state[1], s, c
+
+    def stage_trig(phi, aux):
+        if aux is None:
+            return trig_of(phi)
+        # sin/cos(phi0 + delta) from the step's sin/cos(phi0) and a series in the small
+        # stage increment delta (|delta| <= dt |roll rate|: 1e-2 rad at 10 rad/s, dt = 1e-3).
+        phi0, s0, c0 = aux
+        d = phi - phi0
+        d2 = d * d
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)))
+        return s0 * cd + c0 * sd, c0 * cd - s0 * sd
+
+    def applied(p, state, command):
+        if actuator_lag:
+            return state[8], state[9]
+        return tuple(_limit(u, p.force_limit, force_limit) for u in command)
+
+    def rhs(p, state, force, road, fence, aux=None):
+        z, phi, zul, zur, vz, vphi, vul, vur = state[:8]
+        a, b = p.half_track_left, p.half_track_right
+        s, c = stage_trig(phi, aux)
+        if fence is not None and c is not None:
+            s, c = fence((s, c))
+        cv = vphi if c is None else c * vphi
+        zsl, zsr = z + a * s, z - b * s
+        vsl, vsr = vz + a * cv, vz - b * cv
+        f_l = -p.spring_stiffness_left * (zsl - zul) - p.damping_left * (vsl - vul) + force[0]
+        f_r = -p.spring_stiffness_right * (zsr - zur) - p.damping_right * (vsr - vur) + force[1]
+        if fence is not None:
+            f_l, f_r = fence((f_l, f_r))
+        static = static_tire_load(p) if tire_liftoff else (None, None)
+        ft_l = _tire(
+            p.tire_stiffness_left, zul - road[0], static[0], tire_liftoff, p.liftoff_smoothing
+        )
+        ft_r = _tire(
+            p.tire_stiffness_right, zur - road[1], static[1], tire_liftoff, p.liftoff_smoothing
+        )
+        moment = a * f_l - b * f_r
+        acc_z = (f_l + f_r) / p.sprung_mass
+        acc_phi = (moment if c is None else moment * c) / p.roll_inertia
+        acc_ul = (ft_l - f_l) / p.unsprung_mass_left
+        acc_ur = (ft_r - f_r) / p.unsprung_mass_right
+        d = (vz, vphi, vul, vur, acc_z, acc_phi, acc_ul, acc_ur)
+        kin = (zsl, zsr, vsl, vsr, s, c)
+        return d, (ft_l, ft_r), kin
+
+    def derivative(p, state, command, road, fence=None, aux=None):
+        force = applied(p, state, command)
+        d, _, _ = rhs(p, state, force, road, fence, aux)
+        if actuator_lag:
+            targets = tuple(_limit(u, p.force_limit, force_limit) for u in command)
+            tau = p.actuator_time_constant
+            d = d + tuple((t - f) / tau for t, f in zip(targets, force, strict=True))
+        return d
+
+    def signals(p, state, command, road, fence=None, aux=None):
+        force = applied(p, state, command)
+        d, tire_load, (zsl, zsr, vsl, vsr, s, c) = rhs(p, state, force, road, fence, aux)
+        a, b = p.half_track_left, p.half_track_right
+        _, _, zul, zur, _, vphi, vul, vur = state[:8]
+        acc_z, acc_phi = d[4], d[5]
+        if linear:
+            acc_l, acc_r = acc_z + a * acc_phi, acc_z - b * acc_phi
+        else:
+            rot = c * acc_phi - s * vphi * vphi
+            acc_l, acc_r = acc_z + a * rot, acc_z - b * rot
+        return {
+            "body_displacement": (zsl, zsr),
+            "body_velocity": (vsl, vsr),
+            "body_acc": (acc_l, acc_r),
+            "wheel_displacement": (zul, zur),
+            "wheel_velocity": (vul, vur),
+            "susp_deflection": (zsl - zul, zsr - zur),
+            "susp_velocity": (vsl - vul, vsr - vur),
+            "tire_deflection": (zul - road[0], zur - road[1]),
+            "tire_load": tire_load,
+            "force": force,
+            "road": tuple(road),
+            "heave": state[0],
+            "heave_acc": acc_z,
+            "roll": state[1],
+            "roll_rate": vphi,
+        }
+
+    names = ("z", "phi", "z_ul", "z_ur", "v_z", "v_phi", "v_ul", "v_ur")
+    names += ("force_left", "force_right") if actuator_lag else ()
+    return FastModel(
+        "front_axle",
+        ("left", "right"),
+        names,
+        FrontAxleParams,
+        derivative,
+        signals,
+        static_tire_load,
+        prepare,
+    )
+
+
+def quarter_car(
+    *, tire_liftoff: bool = False, force_limit: str | None = None, actuator_lag: bool = False
+) -> FastModel:
+    """The batched quarter car (SPEC §3.1), the options of :func:`suspjax.quarter_car`."""
+    _check_options(force_limit, "poly")
+
+    def static_tire_load(p):
+        return ((p.sprung_mass + p.unsprung_mass) * GRAVITY,)
+
+    def applied(p, state, command):
+        if actuator_lag:
+            return (state[4],)
+        return (_limit(command[0], p.force_limit, force_limit),)
+
+    def rhs(p, state, force, road):
+        zs, zu, vs, vu = state[:4]
+        f_susp = -p.spring_stiffness * (zs - zu) - p.damping * (vs - vu) + force[0]
+        static = static_tire_load(p)[0] if tire_liftoff else None
+        f_tire = _tire(p.tire_stiffness, zu - road[0], static, tire_liftoff, p.liftoff_smoothing)
+        return (vs, vu, f_susp / p.sprung_mass, (f_tire - f_susp) / p.unsprung_mass), f_tire
+
+    def derivative(p, state, command, road, fence=None, aux=None):
+        force = applied(p, state, command)
+        d, _ = rhs(p, state, force, road)
+        if actuator_lag:
+            target = _limit(command[0], p.force_limit, force_limit)
+            d = d + ((target - force[0]) / p.actuator_time_constant,)
+        return d
+
+    def signals(p, state, command, road, fence=None, aux=None):
+        force = applied(p, state, command)
+        d, f_tire = rhs(p, state, force, road)
+        zs, zu, vs, vu = state[:4]
+        return {
+            "body_displacement": (zs,),
+            "body_velocity": (vs,),
+            "body_acc": (d[2],),
+            "wheel_displacement": (zu,),
+            "wheel_velocity": (vu,),
+            "susp_deflection": (zs - zu,),
+            "susp_velocity": (vs - vu,),
+            "tire_deflection": (zu - road[0],),
+            "tire_load": (f_tire,),
+            "force": force,
+            "road": tuple(road),
+        }
+
+    names = ("z_s", "z_u", "v_s", "v_u") + (("force",) if actuator_lag else ())
+    return FastModel(
+        "quarter_car",
+        ("",),
+        names,
+        QuarterCarParams,
+        derivative,
+        signals,
+        static_tire_load,
+        lambda p, state, fence=None: None,
+    )
+
+
+def rk4(derivative, state, dt, road0, road_half, road1, *, fence=None):
+    """One classic RK4 step on a tuple state (the same arithmetic as suspjax.rollout.rk4_step).
+
+    ``fence`` (``tuple -> tuple``, identity in value) is applied to each stage's derivative
+    (see :func:`suspjax.fast.core.simulate`).
+    """
+    half = 0.5 * dt
+
+    def shift(s, k, h):
+        return tuple(x + h * kx for x, kx in zip(s, k, strict=True))
+
+    def f(s, r):
+        d = derivative(s, r)
+        return d if fence is None else fence(d)
+
+    k1 = f(state, road0)
+    k2 = f(shift(state, k1, half), road_half)
+    k3 = f(shift(state, k2, half), road_half)
+    k4 = f(shift(state, k3, dt), road1)
+    sixth = dt / 6.0
+    return tuple(
+        x + sixth * (a + 2.0 * b + 2.0 * c + d)
+        for x, a, b, c, d in zip(state, k1, k2, k3, k4, strict=True)
+    )

@@ -1,0 +1,50 @@
+"""``sin`` and ``cos`` from plain arithmetic (Cody-Waite reduction and Taylor polynomials).
+
+Why not ``jnp.sin``: inside the batched closed loop XLA:CPU duplicates a transcendental into
+every fused kernel that consumes it (31 sines in one compiled step where 4 are needed, see
+docs/PERFORMANCE.md), and ``lax.optimization_barrier`` does not stop it. Arithmetic is
+duplicated too, but it is cheap. The result is accurate to a few ulp for any argument below
+about 1e6 rad in float32 (1e9 in float64) and differentiable (the polynomials' derivatives
+are the other function's polynomials to the same accuracy).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+
+# pi/2 split in two parts (Cody-Waite): the first has few significant bits, so k * part1 is
+# exact for moderate k and the reduced argument keeps its precision.
+_HALF_PI_1 = 1.5703125
+_HALF_PI_2 = math.pi / 2 - 1.5703125
+_TWO_OVER_PI = 2.0 / math.pi
+
+
+def _terms(dtype) -> int:
+    # |r| <= pi/4: the first omitted Taylor term is below the dtype's epsilon.
+    return 6 if jnp.finfo(dtype).bits <= 32 else 10
+
+
+def sincos(x):
+    """``(sin x, cos x)`` elementwise, for a floating array ``x`` (rad)."""
+    x = jnp.asarray(x)
+    dtype = x.dtype
+    k = jnp.round(x * _TWO_OVER_PI)
+    r = (x - k * _HALF_PI_1) - k * _HALF_PI_2
+    r2 = r * r
+    n = _terms(dtype)
+    # sin r = r (1 - r^2/3! + r^4/5! - ...), cos r = 1 - r^2/2! + r^4/4! - ... (Horner)
+    s = jnp.ones_like(r)
+    c = jnp.ones_like(r)
+    for j in range(n - 1, 0, -1):
+        s = 1.0 - r2 * s / ((2 * j) * (2 * j + 1))
+        c = 1.0 - r2 * c / ((2 * j - 1) * (2 * j))
+    s = r * s
+    q = k.astype(jnp.int32) & 3
+    swap = (q & 1) == 1
+    sin_x = jnp.where(swap, c, s)
+    cos_x = jnp.where(swap, s, c)
+    sin_x = jnp.where(q >= 2, -sin_x, sin_x)
+    cos_x = jnp.where((q == 1) | (q == 2), -cos_x, cos_x)
+    return sin_x, cos_x

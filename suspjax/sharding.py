@@ -1,0 +1,180 @@
+"""Shard a batch axis over every device: large sweeps on one host, a multi-GPU node or many hosts.
+
+A sweep (roads × parameter sets × cost weightings) is one batch axis, and batch entries are
+independent, so the batch splits over devices with no communication: a 1-D device mesh
+(:func:`batch_mesh`), the leading axis of each batched argument laid out with
+``NamedSharding(mesh, PartitionSpec("batch"))``, the rest replicated, and one ``jax.jit`` with
+those in/out shardings around ``jax.shard_map`` (:func:`sharded`): each device runs the
+function on its own slice, in parallel; the results come back as one global array,
+identical to a one-device run (per road, the same arithmetic on the same numbers).
+
+Nothing here assumes a platform: the mesh is built from ``jax.devices()`` (every device of
+every process), so the same code runs on host CPUs (``XLA_FLAGS=
+--xla_force_host_platform_device_count=N``, one device per core), a multi-GPU node, or several
+hosts after ``jax.distributed.initialize()``. With several processes each must call with the
+same full (deterministic) batch — roads drawn from the same keys — and
+:func:`put_batch` hands each process's devices their slices
+(``jax.make_array_from_callback``); :func:`to_host` gathers results everywhere.
+
+A batch that does not divide by the number of devices is padded (by repeating its last
+entry) and the padding is dropped from the results.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+BATCH_AXIS = "batch"
+
+
+def batch_mesh(devices: Sequence[Any] | None = None, *, axis: str = BATCH_AXIS) -> Mesh:
+    """A 1-D mesh over ``devices`` (default: every device of every process)."""
+    devices = list(jax.devices() if devices is None else devices)
+    if not devices:
+        raise ValueError("batch_mesh needs at least one device")
+    return Mesh(np.asarray(devices, dtype=object), (axis,))
+
+
+def batch_sharding(mesh: Mesh, *, axis: str = BATCH_AXIS) -> NamedSharding:
+    """Leading axis split over ``mesh``'s devices, the other axes whole on each."""
+    return NamedSharding(mesh, PartitionSpec(axis))
+
+
+def replicated(mesh: Mesh) -> NamedSharding:
+    """The whole array on every device of ``mesh``."""
+    return NamedSharding(mesh, PartitionSpec())
+
+
+def padded_size(n: int, mesh: Mesh) -> int:
+    """``n`` rounded up to a multiple of the mesh's device count."""
+    d = mesh.devices.size
+    return -(-n // d) * d
+
+
+def _pad_leading(x, size: int):
+    x = jnp.asarray(x) if not isinstance(x, np.ndarray) else x
+    extra = size - x.shape[0]
+    if extra == 0:
+        return x
+    lib = np if isinstance(x, np.ndarray) else jnp
+    tail = lib.repeat(x[-1:], extra, axis=0)
+    return lib.concatenate([x, tail], axis=0)
+
+
+def put_batch(tree, mesh: Mesh, *, axis: str = BATCH_AXIS):
+    """Lay out every leaf of ``tree`` (same leading size, already a multiple of the device
+    count) with its leading axis split over ``mesh``.
+
+    Works with several processes: every process passes the same full array and each of
+    its devices receives its own slice.
+    """
+    sharding = batch_sharding(mesh, axis=axis)
+
+    def put(x):
+        if jax.process_count() == 1:
+            return jax.device_put(x, sharding)
+        host = np.asarray(x)
+        return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+    return jax.tree_util.tree_map(put, tree)
+
+
+def put_replicated(tree, mesh: Mesh):
+    """Lay out every leaf of ``tree`` whole on every device of ``mesh``."""
+    sharding = replicated(mesh)
+
+    def put(x):
+        if jax.process_count() == 1:
+            return jax.device_put(x, sharding)
+        host = np.asarray(x)
+        return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+    return jax.tree_util.tree_map(put, tree)
+
+
+def to_host(tree):
+    """Every leaf as a numpy array holding the whole (global) value, on every process."""
+    if jax.process_count() == 1:
+        return jax.tree_util.tree_map(np.asarray, tree)
+    from jax.experimental import multihost_utils
+
+    return multihost_utils.process_allgather(tree, tiled=True)
+
+
+def sharded(
+    fn: Callable,
+    *,
+    mesh: Mesh | None = None,
+    n_batched: int = 1,
+    axis: str = BATCH_AXIS,
+) -> Callable:
+    """``fn`` jitted with its batch axis split over ``mesh`` (default: :func:`batch_mesh`).
+
+    ``fn(*batched, *shared)``: the first ``n_batched`` positional arguments are pytrees whose
+    leaves share one leading batch axis (split over the devices), the others are replicated.
+    Every output leaf must have that leading batch axis (per-road metrics, costs ...); a
+    scalar summary (a batch mean) belongs outside. The returned callable pads the batch to a
+    multiple of the device count, runs, and drops the padding. Compiled once per shape.
+    """
+    mesh = batch_mesh() if mesh is None else mesh
+    batch_spec = batch_sharding(mesh, axis=axis)
+    jitted_cache: dict = {}
+
+    def call(*args):
+        if len(args) < n_batched:
+            raise ValueError(f"expected at least {n_batched} batched arguments, got {len(args)}")
+        batched, shared = args[:n_batched], args[n_batched:]
+        sizes = {np.shape(x)[0] for x in jax.tree_util.tree_leaves(batched)}
+        if len(sizes) != 1:
+            raise ValueError(f"batched arguments must share one leading size, got {sorted(sizes)}")
+        (n,) = sizes
+        size = padded_size(n, mesh)
+        batched = jax.tree_util.tree_map(lambda x: _pad_leading(x, size), batched)
+        key = (jax.tree_util.tree_structure(batched), jax.tree_util.tree_structure(shared))
+        if key not in jitted_cache:
+            in_shardings = tuple(
+                jax.tree_util.tree_map(lambda _: batch_spec, b) for b in batched
+            ) + tuple(jax.tree_util.tree_map(lambda _: replicated(mesh), s) for s in shared)
+            specs = tuple(
+                jax.tree_util.tree_map(lambda _: PartitionSpec(axis), b) for b in batched
+            ) + tuple(jax.tree_util.tree_map(lambda _: PartitionSpec(), s) for s in shared)
+            # shard_map: each device runs fn on its own slice (the batch entries are
+            # independent), so nothing inside fn is partitioned or communicated.
+            local = jax.shard_map(
+                fn, mesh=mesh, in_specs=specs, out_specs=PartitionSpec(axis), check_vma=False
+            )
+            jitted_cache[key] = jax.jit(local, in_shardings=in_shardings, out_shardings=batch_spec)
+        out = jitted_cache[key](*put_batch(batched, mesh, axis=axis), *put_replicated(shared, mesh))
+        if size == n:
+            return out
+        return jax.tree_util.tree_map(lambda y: y[:n], out)
+
+    return call
+
+
+def sharded_batch(fn: Callable, batch_args: tuple, shared_args: tuple = (), *, mesh=None):
+    """One call of ``fn(*batch_args, *shared_args)`` with the batch split over the devices.
+
+    A convenience over :func:`sharded` (which keeps the compiled function for reuse).
+    """
+    return sharded(fn, mesh=mesh, n_batched=len(batch_args))(*batch_args, *shared_args)
+
+
+__all__ = [
+    "BATCH_AXIS",
+    "batch_mesh",
+    "batch_sharding",
+    "padded_size",
+    "put_batch",
+    "put_replicated",
+    "replicated",
+    "sharded",
+    "sharded_batch",
+    "to_host",
+]

@@ -1,0 +1,335 @@
+"""The batched core (suspjax.fast) against the per-road code on the same roads, in float64.
+
+Reference: ``suspjax.rollout.simulate_batch`` + ``suspjax.metrics.metrics_batch`` (metrics),
+``suspjax.cost.cost_terms`` (cost), ``suspjax.tuning.make_loss`` (gradient) and
+``suspjax.roads.iso8608_batch`` (roads). Runs are short and compiled once per shape.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from suspjax import fast, metrics_batch, roads, simulate_batch
+from suspjax.controllers import faults, fuzzy, lqr
+from suspjax.controllers.passive import passive
+from suspjax.controllers.skyhook import SkyhookParams, skyhook
+from suspjax.cost import CostReferences, CostSpec, CostWeights, cost_terms
+from suspjax.fast import roads as fast_roads
+from suspjax.fast.controllers import centre_average
+from suspjax.fast.trig import sincos
+from suspjax.fast.tuning import make_loss as fast_loss
+from suspjax.models import front_axle, quarter_car
+from suspjax.parameterise import fuzzy_tunable, passive_tunable
+from suspjax.tuning import make_loss
+
+DT = 1e-3
+SKIP = 0.1
+SPEC = CostSpec(
+    CostWeights(),
+    CostReferences(0.8, 0.05, 0.01),
+    travel_limit=0.02,
+    force_limit=500.0,
+    skip=0.2,
+)
+
+
+def _roads(n_wheels: int, duration: float = 0.5):
+    """Three random class-E roads and a one-sided (or plain) step, float64."""
+    t = roads.time_grid(duration, DT)
+    kw = {"tracks": "correlated", "correlation": 0.5} if n_wheels == 2 else {}
+    iso = roads.iso8608_batch(
+        jax.random.PRNGKey(1),
+        t,
+        3,
+        road_class="E",
+        speed=20.0,
+        n_wheels=n_wheels,
+        n_components=64,
+        **kw,
+    )
+    side = "left" if n_wheels == 2 else "both"
+    step = roads.step(t, height=0.05, start=0.2, rise_time=0.02, n_wheels=n_wheels, side=side)
+    return jnp.concatenate([iso, step[None]], axis=0)
+
+
+def _check_metrics(ref: dict, got: dict, rtol=1e-9):
+    assert list(got) == list(ref)
+    for name in ref:
+        a, b = np.asarray(ref[name]), np.asarray(got[name])
+        assert np.all(np.abs(a - b) <= rtol * np.abs(a) + 1e-13), (name, a, b)
+
+
+def _pair(model, fast_model, controller, fast_controller, road_batch, outputs=(), cost=None):
+    """Jitted per-road reference and batched runs, as functions of (params, roads)."""
+    vehicle = model.default_params()
+
+    @jax.jit
+    def reference(params, r):
+        res = simulate_batch(model, vehicle, controller, params, r, DT)
+        m = metrics_batch(res, model=model, vehicle=vehicle, dt=DT, step_like=True, skip=SKIP)
+        static = model.static_tire_load(vehicle)
+        c = (
+            None
+            if cost is None
+            else jax.vmap(lambda o: cost_terms(o, static, DT, cost))(res.outputs)
+        )
+        return res, m, c
+
+    @jax.jit
+    def batched(params, r):
+        return fast.simulate(
+            fast_model,
+            vehicle,
+            fast_controller,
+            params,
+            r,
+            DT,
+            step_like=True,
+            skip=SKIP,
+            outputs=outputs,
+            cost=cost,
+        )
+
+    return reference, batched
+
+
+def _compare(ref, got, outputs=()):
+    res, ref_metrics, ref_cost = ref
+    _check_metrics(ref_metrics, got.metrics)
+    np.testing.assert_allclose(got.final_state, res.final_state, rtol=1e-10, atol=1e-14)
+    for name in outputs:
+        np.testing.assert_allclose(got.outputs[name], res.outputs[name], rtol=1e-9, atol=1e-10)
+    np.testing.assert_array_equal(got.diverged, res.diverged)
+    np.testing.assert_array_equal(got.divergence_step, res.divergence_step)
+    if ref_cost is not None:
+        for name in ref_cost:
+            np.testing.assert_allclose(got.cost[name], ref_cost[name], rtol=1e-9, err_msg=name)
+
+
+def test_front_axle_thesis_flc_metrics_cost_and_trajectories():
+    """The thesis FLC on random and step roads: every metric (step metrics included), the
+    cost terms (their own skip window), trajectories on request, divergence flags."""
+    road_batch = _roads(2)
+    outputs = ("body_acc", "force", "roll")
+    reference, batched = _pair(
+        front_axle(),
+        fast.front_axle(),
+        fuzzy.fuzzy_controller(),
+        fast.fuzzy_controller(),
+        road_batch,
+        outputs,
+        SPEC,
+    )
+    params = fuzzy.thesis_params()
+    got = batched(params, road_batch)
+    _compare(reference(params, road_batch), got, outputs)
+    assert float(jnp.max(got.cost["force_penalty"])) > 0.0  # the force limit is felt
+
+
+def test_front_axle_options_under_lqr():
+    """Small-angle model, tire lift-off and a smooth force limit, LQR feedback (the lag is
+    tested on the quarter car)."""
+    options = dict(tire_liftoff=True, force_limit="smooth")
+    model = front_axle(linear=True, **options)
+    # a fixed gain with every entry distinct (tests the state order), of LQR's magnitude
+    scale = np.asarray([3000.0, 1500.0, 5000.0, 200.0] * 2)[None, :]
+    gain = jnp.asarray(np.linspace(-1.0, 1.0, 16).reshape(2, 8) * scale)
+    road_batch = _roads(2)[2:]
+    reference, batched = _pair(
+        model,
+        fast.front_axle(linear=True, **options),
+        lqr.state_feedback(),
+        fast.state_feedback(),
+        road_batch,
+    )
+    params = lqr.LQRParams(gain)
+    _compare(reference(params, road_batch), batched(params, road_batch))
+
+
+def test_front_axle_increment_trig_single_controller_fault():
+    """The other trig mode, and the thesis's single-controller fault case (on skyhook)."""
+    road_batch = _roads(2)[2:]
+    reference, batched = _pair(
+        front_axle(),
+        fast.front_axle(trig="increment"),
+        faults.single_controller(skyhook(), 0),
+        fast.single_controller(fast.skyhook(), 0),
+        road_batch,
+    )
+    params = SkyhookParams(jnp.asarray([2500.0, 1000.0]))
+    _compare(reference(params, road_batch), batched(params, road_batch))
+
+
+def test_quarter_car_skyhook_and_divergence():
+    """Quarter car with lift-off and an actuator lag; a destabilising (negative) skyhook
+    diverges and is flagged at the same sample."""
+    options = dict(tire_liftoff=True, actuator_lag=True)
+    road_batch = _roads(1)
+    reference, batched = _pair(
+        quarter_car(**options),
+        fast.quarter_car(**options),
+        skyhook(),
+        fast.skyhook(),
+        road_batch,
+    )
+    for gain in (1500.0, -3.0e4):
+        params = SkyhookParams(jnp.asarray(gain))
+        ref, got = reference(params, road_batch), batched(params, road_batch)
+        if gain > 0:
+            _compare(ref, got)
+        else:
+            assert bool(jnp.all(got.diverged))
+            np.testing.assert_array_equal(got.divergence_step, ref[0].divergence_step)
+
+
+def test_tuning_gradient_matches_per_road():
+    """The gradient of the batched tuning loss (hand-written fuzzy backward) equals the
+    per-road tuner's, for every FLC group, at a point away from the seed."""
+    model, vehicle = front_axle(), front_axle().default_params()
+    road_batch = _roads(2, duration=0.3)[1:3]
+    groups = ("centres", "widths", "rule_outputs", "output_gain", "input_scaling")
+    tunable = fuzzy_tunable(fuzzy.thesis_params(), groups)
+    leaves, treedef = jax.tree_util.tree_flatten(tunable.raw)
+    keys = jax.random.split(jax.random.PRNGKey(5), len(leaves))
+    point = jax.tree_util.tree_unflatten(
+        treedef,
+        [x + 0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)],
+    )
+    spec = SPEC._replace(skip=SKIP)
+    ref_loss = make_loss(model, fuzzy.fuzzy_controller(), tunable, vehicle, DT, spec)
+    new_loss = fast_loss(fast.front_axle(), fast.fuzzy_controller(), tunable, vehicle, DT, spec)
+    (v_ref, _), g_ref = jax.jit(jax.value_and_grad(ref_loss, has_aux=True))(point, road_batch)
+    (v_new, _), g_new = jax.jit(jax.value_and_grad(new_loss, has_aux=True))(point, road_batch)
+    np.testing.assert_allclose(v_new, v_ref, rtol=1e-10)
+    for a, b in zip(
+        jax.tree_util.tree_leaves(g_new), jax.tree_util.tree_leaves(g_ref), strict=True
+    ):
+        np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-9 * float(np.max(np.abs(b))))
+
+
+def test_hand_written_fuzzy_backward_equals_autodiff():
+    """The custom backward of the centre-average against autodiff of the per-road inference,
+    at perturbed parameters and inputs inside and outside the universes."""
+    params = fuzzy.thesis_params()
+    params = jax.tree_util.tree_map(
+        lambda x: x * (1 + 0.05 * jnp.sin(jnp.arange(x.size).reshape(x.shape) + 1.0)), params
+    )
+    x = (jnp.linspace(-3.0, 3.0, 9), jnp.linspace(4.0, -4.0, 9))
+
+    def loss(p, x, custom):
+        return jnp.sum(jnp.sin(centre_average(p, x, custom_gradient=custom)))
+
+    def reference(p, x):
+        return jnp.sum(jnp.sin(fuzzy.fuzzy_inference(p, jnp.stack(x, axis=-1))))
+
+    want = jax.jit(jax.value_and_grad(reference, argnums=(0, 1)))(params, x)
+    got = jax.jit(jax.value_and_grad(loss, argnums=(0, 1)), static_argnums=2)(params, x, True)
+    np.testing.assert_allclose(got[0], want[0], rtol=1e-12)
+    for a, b in zip(
+        jax.tree_util.tree_leaves(got[1]), jax.tree_util.tree_leaves(want[1]), strict=True
+    ):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+
+
+def test_vehicle_gradient_with_chunk_checkpoints():
+    """Passive spring/damper rates are differentiable too, with the leanest reverse mode
+    (chunk boundaries, then per step; a chunk length that leaves a remainder)."""
+    model, vehicle = quarter_car(), quarter_car().default_params()
+    road_batch = _roads(1, duration=0.25)
+    tunable = passive_tunable(("spring_stiffness", "damping"))
+    point = {"spring_stiffness": jnp.asarray(0.2), "damping": jnp.asarray(-0.3)}
+    spec = SPEC._replace(skip=SKIP)
+    ref_loss = make_loss(model, passive(), tunable, vehicle, DT, spec)
+    want = jax.jit(jax.grad(lambda p: ref_loss(p, road_batch)[0]))(point)
+
+    loss = fast_loss(
+        fast.quarter_car(), fast.passive(), tunable, vehicle, DT, spec, checkpoint="both", chunk=60
+    )
+    got = jax.jit(jax.grad(lambda q: loss(q, road_batch)[0]))(point)
+    for name in point:
+        np.testing.assert_allclose(got[name], want[name], rtol=1e-9, err_msg=name)
+
+
+def test_blocks_batch_params_and_chunks_agree():
+    """Blocking a batch (with padding), per-road parameter sets and a chunk length that does
+    not divide the run change nothing; a per-road set equals the same run alone."""
+    model, vehicle = fast.quarter_car(), quarter_car().default_params()
+    road_batch = _roads(1, duration=0.3)
+    gains = SkyhookParams(jnp.asarray([500.0, 1000.0, 1500.0, 2000.0]))
+
+    @jax.jit
+    def runs(r):
+        def run(**kw):
+            return fast.simulate(
+                model, vehicle, fast.skyhook(), gains, r, DT, batch_params=True, **kw
+            ).metrics
+
+        alone = fast.simulate(model, vehicle, fast.skyhook(), SkyhookParams(1500.0), r[2:3], DT)
+        return run(block_size=None), run(block_size=3), run(chunk=7), alone.metrics
+
+    whole, blocked, chunked, alone = runs(road_batch)
+    _check_metrics(whole, blocked, rtol=1e-12)
+    _check_metrics(whole, chunked, rtol=1e-11)
+    _check_metrics({k: v[2:3] for k, v in whole.items()}, alone, rtol=1e-12)
+
+
+def test_memory_does_not_grow_with_duration():
+    """Without ``outputs`` the forward's temporaries do not depend on the run length (metrics
+    accumulate in the scan) and stay below one signal's trajectory; float32 as in use."""
+    vehicle = front_axle().default_params()
+
+    def temp_bytes(duration):
+        r = jax.ShapeDtypeStruct((128, 2 * int(round(duration / DT)) + 1, 2), jnp.float32)
+        run = jax.jit(
+            lambda r: fast.simulate(fast.front_axle(), vehicle, fast.passive(), (), r, DT)
+        )
+        return run.lower(r).compile().memory_analysis().temp_size_in_bytes
+
+    short, long = temp_bytes(1.0), temp_bytes(4.0)
+    assert long <= 1.05 * short
+    assert long < 128 * 4000 * 2 * 4  # one per-corner float32 signal over 4 s
+
+
+def test_fast_roads_equal_iso8608_batch():
+    t = roads.time_grid(0.5, DT)
+    for kw in (
+        dict(tracks="correlated", correlation=0.5, n_components=64),
+        dict(n_wheels=1, road_class="D", speed=15.0, spacing="linear", jitter=False),
+    ):
+        want = roads.iso8608_batch(jax.random.PRNGKey(3), t, 3, **kw)
+        got = fast_roads.iso8608_batch(jax.random.PRNGKey(3), 0.5, DT, 3, **kw)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="tracks"):
+        fast_roads.iso8608_batch(0, 1.0, DT, 2, tracks="sideways")
+
+
+def test_sincos_accuracy_and_gradient():
+    x = jnp.linspace(-40.0, 40.0, 20001)
+    s, c = jax.jit(sincos)(x)
+    np.testing.assert_allclose(s, jnp.sin(x), atol=2e-15)
+    np.testing.assert_allclose(c, jnp.cos(x), atol=2e-15)
+    ds = jax.jit(jax.vmap(jax.grad(lambda v: sincos(v)[0])))(x)
+    np.testing.assert_allclose(ds, jnp.cos(x), atol=2e-15)
+    s32, _ = jax.jit(sincos)(x.astype(jnp.float32))
+    np.testing.assert_allclose(s32, np.sin(np.asarray(x)), atol=3e-6)
+
+
+def test_bad_arguments_are_refused():
+    vehicle = front_axle().default_params()
+    with pytest.raises(ValueError, match="roads must have shape"):
+        fast.simulate(fast.front_axle(), vehicle, fast.passive(), (), jnp.zeros((2, 10, 2)), DT)
+    with pytest.raises(ValueError, match="trig"):
+        fast.front_axle(trig="table")
+    with pytest.raises(ValueError, match="unknown output"):
+        fast.simulate(
+            fast.front_axle(),
+            vehicle,
+            fast.passive(),
+            (),
+            jnp.zeros((1, 11, 2)),
+            DT,
+            outputs=("nope",),
+        )

@@ -1,0 +1,152 @@
+"""suspjax.sharding: the batch axis split over devices gives results identical to one device.
+
+Several host CPU devices need ``XLA_FLAGS=--xla_force_host_platform_device_count`` set before
+JAX starts, so that check runs in a subprocess; the in-process tests use what is there.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from suspjax import fast, sharding
+from suspjax.controllers.skyhook import SkyhookParams
+from suspjax.cost import TERMS, CostReferences, CostSpec, CostWeights
+from suspjax.models import quarter_car
+
+SCRIPT = textwrap.dedent(
+    """
+    import dataclasses
+    import json
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    import numpy as np
+    from suspjax import fast, sharding
+    from suspjax.controllers import fuzzy
+    from suspjax.models import front_axle
+
+    vehicle = front_axle().default_params()
+    roads = 0.02 * jax.random.normal(jax.random.PRNGKey(0), (10, 201, 2))  # 10: pads to 12
+    gains = jnp.linspace(60.0, 140.0, 10)
+
+    def run(roads, gains):
+        # one parameter set per road (a sweep over the output gain)
+        n = roads.shape[0]
+        params = jax.tree_util.tree_map(
+            lambda x: jnp.broadcast_to(x, (n,) + x.shape), fuzzy.thesis_params()
+        )
+        params = dataclasses.replace(params, output_gain=gains)
+        return fast.simulate(fast.front_axle(), vehicle, fast.fuzzy_controller(), params,
+                             roads, 1e-3, batch_params=True).metrics
+
+    one = sharding.sharded(run, mesh=sharding.batch_mesh(jax.devices()[:1]), n_batched=2)
+    every = sharding.sharded(run, n_batched=2)
+    a = sharding.to_host(one(roads, gains))
+    b = sharding.to_host(every(roads, gains))
+    c = jax.device_get(jax.jit(run)(roads, gains))
+    print(json.dumps({
+        "devices": len(jax.devices()),
+        "platform": jax.devices()[0].platform,
+        "identical_to_one_device": all(np.array_equal(a[k], b[k]) for k in a),
+        "identical_to_plain_jit": all(np.array_equal(c[k], b[k]) for k in a),
+        "n": int(b["rms_body_acc_left"].shape[0]),
+    }))
+    """
+)
+
+
+def test_four_host_devices_give_identical_results():
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (
+        env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4"
+    ).strip()
+    env["JAX_PLATFORMS"] = "cpu"
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    report = json.loads(out.stdout.strip().splitlines()[-1])
+    assert report == {
+        "devices": 4,
+        "platform": "cpu",
+        "identical_to_one_device": True,
+        "identical_to_plain_jit": True,
+        "n": 10,
+    }
+
+
+def test_sharded_on_the_devices_at_hand_pads_and_matches_jit():
+    """Whatever devices this process has (one here): padding a batch that does not divide,
+    shared arguments replicated, results equal to a plain jit."""
+    vehicle = quarter_car().default_params()
+    mesh = sharding.batch_mesh()
+    n = 2 * mesh.devices.size + 1
+
+    def run(roads, params):
+        return fast.simulate(fast.quarter_car(), vehicle, fast.skyhook(), params, roads, 1e-3)
+
+    roads = 0.01 * jax.random.normal(jax.random.PRNGKey(1), (n, 101, 1))
+    params = SkyhookParams(jnp.asarray(1500.0))
+    got = sharding.sharded_batch(lambda r, p: run(r, p).metrics, (roads,), (params,), mesh=mesh)
+    want = jax.jit(lambda r, p: run(r, p).metrics)(roads, params)
+    assert sharding.padded_size(n, mesh) % mesh.devices.size == 0
+    for name in want:
+        np.testing.assert_array_equal(np.asarray(got[name]), np.asarray(want[name]))
+        assert got[name].shape == (n,)
+
+
+def test_batch_arguments_must_share_a_leading_size():
+    f = sharding.sharded(lambda a, b: a + b, n_batched=2)
+    try:
+        f(jnp.zeros((3,)), jnp.zeros((4,)))
+    except ValueError as err:
+        assert "leading size" in str(err)
+    else:
+        raise AssertionError("mismatched batch sizes were accepted")
+
+
+def test_sweep_roads_by_params_by_weightings():
+    """A 3-road × 2-set × 2-weighting sweep equals separate runs; the cost is the weighted
+    sum of the unit-weight terms."""
+    vehicle = quarter_car().default_params()
+    roads = 0.01 * jax.random.normal(jax.random.PRNGKey(2), (3, 101, 1))
+    gains = jnp.asarray([500.0, 2500.0])
+    spec = CostSpec(CostWeights(), CostReferences(0.5, 0.05, 0.01), skip=0.02)
+    weightings = (CostWeights(), CostWeights(ride=2.0, handling=0.0))
+    out = fast.sweep(
+        fast.quarter_car(),
+        vehicle,
+        fast.skyhook(),
+        SkyhookParams(gains),
+        roads,
+        1e-3,
+        spec,
+        weightings,
+    )
+    assert out.cost.shape == (3, 2, 2)
+    assert set(out.terms) == set(TERMS)
+    run = jax.jit(
+        lambda g: fast.simulate(
+            fast.quarter_car(),
+            vehicle,
+            fast.skyhook(),
+            SkyhookParams(g),
+            roads,
+            1e-3,
+            cost=spec._replace(weights=weightings[1]),
+        )
+    )
+    for p in range(2):
+        alone = run(gains[p])
+        np.testing.assert_allclose(out.cost[:, p, 1], alone.cost["total"], rtol=1e-12)
+        np.testing.assert_allclose(
+            out.metrics["rms_body_acc"][:, p], alone.metrics["rms_body_acc"], rtol=1e-12
+        )
