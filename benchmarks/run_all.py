@@ -87,11 +87,11 @@ def summary() -> str:
         base = {r["B"]: r for r in cl["rows"] if r["row"] == "fast"}
         for r in nf["rows"]:
             if r["row"] == "fast" and r["B"] in base:
-                ratio = r["road_steps_per_cpu_s"] / base[r["B"]]["road_steps_per_cpu_s"]
+                ratio = r["road_steps_per_s"] / base[r["B"]]["road_steps_per_s"]
                 add(
                     "closed loop: fast, with --xla_cpu_use_fusion_emitters=false",
                     r,
-                    f"{ratio:.2f}x the default's rate",
+                    f"{ratio:.2f}x the default's wall rate",
                 )
     if peers:
         for r in peers["rows"]:
