@@ -97,9 +97,16 @@ def timed(fn, *args, repeats: int = 3, warmup: int = 1) -> dict:
 
 def compile_timed(jitted, *args):
     """``(compiled, seconds)``: ``jitted.lower(*args).compile()`` timed."""
-    t0 = time.perf_counter()
+    compiled, wall, _ = compile_timed_cpu(jitted, *args)
+    return compiled, wall
+
+
+def compile_timed_cpu(jitted, *args):
+    """``(compiled, wall s, process CPU s)`` of ``jitted.lower(*args).compile()``: compiling
+    is single-threaded, so on a loaded machine its CPU seconds are the steadier number."""
+    c0, t0 = time.process_time(), time.perf_counter()
     compiled = jitted.lower(*args).compile()
-    return compiled, time.perf_counter() - t0
+    return compiled, time.perf_counter() - t0, time.process_time() - c0
 
 
 def write_json(name: str, payload: dict) -> Path:

@@ -58,9 +58,7 @@ def main():
 
     @jax.jit
     def population_cost(raws, key):
-        roads = fast.iso8608_batch(
-            key, train["duration"], dt, train["batch"], dtype=jnp.float32, **s["road_kw"]
-        )
+        roads = s["setup"].sample_roads(key)  # the tuner's training roads
         pop = raws.shape[0]
         params = jax.vmap(lambda r: tunable.to_params(r, s["vehicle"])[1])(unflatten(raws))
         params = jax.tree_util.tree_map(lambda x: jnp.repeat(x, train["batch"], axis=0), params)

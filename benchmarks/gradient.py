@@ -12,6 +12,7 @@ fuzzy backward.
 
 from __future__ import annotations
 
+import os
 import sys
 
 from _common import setup  # noqa: I001
@@ -20,7 +21,7 @@ OPTS = setup(sys.argv[1:])
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-from _common import compile_timed, machine, table, timed, write_json  # noqa: E402
+from _common import compile_timed_cpu, machine, table, timed, write_json  # noqa: E402
 
 from suspjax import fast, front_axle  # noqa: E402
 from suspjax.controllers import fuzzy  # noqa: E402
@@ -59,9 +60,13 @@ def roads(n, duration):
 
 def losses(kind, **options):
     if kind == "fast":
+        controller = fast.fuzzy_controller(
+            custom_gradient=options.pop("custom_gradient", True),
+            stack_corners=options.pop("stack_corners", "auto"),
+        )
         return fast.make_loss(
-            fast.front_axle(),
-            fast.fuzzy_controller(custom_gradient=options.pop("custom_gradient", True)),
+            fast.front_axle(trig=options.pop("trig", "poly")),
+            controller,
             TUNABLE,
             VEHICLE,
             DT,
@@ -74,8 +79,8 @@ def losses(kind, **options):
 def measure(label, kind, road_batch, repeats=3, **options):
     loss = losses(kind, **options)
     raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
-    fwd, t_fwd_compile = compile_timed(jax.jit(lambda p, r: loss(p, r)[0]), raw, road_batch)
-    grad, t_grad_compile = compile_timed(
+    fwd, t_fwd_compile, _ = compile_timed_cpu(jax.jit(lambda p, r: loss(p, r)[0]), raw, road_batch)
+    grad, t_grad_compile, c_grad_compile = compile_timed_cpu(
         jax.jit(jax.value_and_grad(lambda p, r: loss(p, r)[0])), raw, road_batch
     )
     t_f = timed(fwd, raw, road_batch, repeats=repeats)
@@ -91,8 +96,28 @@ def measure(label, kind, road_batch, repeats=3, **options):
         "grad_over_forward": t_g["cpu_s"] / t_f["cpu_s"],
         "forward_compile_s": t_fwd_compile,
         "grad_compile_s": t_grad_compile,
+        "grad_compile_cpu_s": c_grad_compile,
+        "load_average_1min": os.getloadavg()[0],
         "grad_temp_MiB": grad.memory_analysis().temp_size_in_bytes / 2**20,
     }
+    print(row, flush=True)
+    return row
+
+
+def tuning_step_compile(kind):
+    """Compile of the whole jitted tuning step of ``suspjax.tuning.make_step`` (16 roads × 3 s
+    sampled inside it by the fast generator, value and gradient, adam), as ``tune`` runs it."""
+    from suspjax.tune_setup import road_sampler
+    from suspjax.tuning import OptimiserSpec, make_optimiser, make_step
+
+    options = dict(road_class="C", speed=20.0, n_wheels=2, tracks="correlated")
+    sample = road_sampler(3.0, DT, 16, dict(options, correlation=0.5), jnp.float32)
+    optimiser = make_optimiser(OptimiserSpec("adam", 0.05, "cosine", 1.0, 150, 40, 0.0))
+    raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
+    step = make_step(losses(kind), optimiser, sample)
+    args = (raw, optimiser.init(raw), jax.random.PRNGKey(0), jnp.asarray(0, jnp.int32))
+    _, wall, cpu = compile_timed_cpu(step, *args)
+    row = {"loss": kind, "compile_s": wall, "compile_cpu_s": cpu, "load": os.getloadavg()[0]}
     print(row, flush=True)
     return row
 
@@ -103,6 +128,8 @@ def main():
     rows.append(measure("fast (checkpoint=step)", "fast", small))
     rows.append(measure("per-road vmap (jax.checkpoint per step)", "per-road", small))
     attempts = [
+        ("fast, corners not stacked", dict(stack_corners=False)),
+        ("fast, no cotangent fences", dict(grad_fence=False)),
         ("fast, checkpoint=both", dict(checkpoint="both")),
         ("fast, checkpoint=chunk", dict(checkpoint="chunk")),
         ("fast, checkpoint=None", dict(checkpoint=None)),
@@ -111,6 +138,7 @@ def main():
     ]
     for label, options in attempts[: 2 if OPTS["quick"] else None]:
         rows.append(measure(label, "fast", small, **options))
+    steps = [tuning_step_compile(kind) for kind in ("fast", "per-road")]
     if not OPTS["quick"]:
         big = roads(1024, 5.0)
         rows.append(measure("fast (checkpoint=both)", "fast", big, repeats=2, checkpoint="both"))
@@ -124,6 +152,7 @@ def main():
             "machine": machine(),
             "options": OPTS,
             "rows": rows,
+            "tuning_step_compile": steps,
             "n_params": sum(x.size for x in jax.tree_util.tree_leaves(TUNABLE.raw)),
         },
     )
@@ -137,6 +166,7 @@ def main():
                 ("grad_over_forward", "grad / own forward"),
                 ("grad_over_fast_forward", "grad / fast forward"),
                 ("grad_compile_s", "grad compile s"),
+                ("grad_compile_cpu_s", "compile CPU s"),
                 ("grad_temp_MiB", "temp MiB"),
             ],
         )

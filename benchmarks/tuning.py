@@ -8,7 +8,8 @@ step drawn from ``fold_in(key, step)`` (the same roads), early stop on a plateau
 
 * ``fast roads + fast loss`` — suspjax.fast.iso8608_batch and suspjax.fast.make_loss;
 * ``fast roads + per-road loss`` — the per-road simulator's gradient;
-* ``per-road roads + per-road loss`` — what ``python -m suspjax.tune`` runs today, timed over
+* ``per-road roads + per-road loss`` — what ``python -m suspjax.tune`` ran before it used
+  ``suspjax.tune_setup`` (the fast roads), timed over
   its first steps (``--quick``: 5, else 15) and extrapolated to the same step count
   (marked as such).
 
@@ -36,90 +37,36 @@ from suspjax import fast  # noqa: E402
 from suspjax import roads as road_lib  # noqa: E402
 from suspjax.build import build_all  # noqa: E402
 from suspjax.config import load_config, read_yaml  # noqa: E402
-from suspjax.cost import CostSpec, CostWeights  # noqa: E402
-from suspjax.parameterise import FAMILY_GROUPS, make_tunable  # noqa: E402
-from suspjax.tuning import OptimiserSpec, make_loss, tune  # noqa: E402
+from suspjax.parameterise import family_groups, make_tunable  # noqa: E402
+from suspjax.tune_setup import make_tuning_loss, tuning_setup  # noqa: E402
+from suspjax.tuning import tune  # noqa: E402
 
 
 def setup_config():
+    """configs/front_axle.yaml set up by suspjax.tune_setup, as ``python -m suspjax.tune`` does."""
     cfg = load_config(read_yaml(ROOT / "configs" / "front_axle.yaml"))
     model, vehicle, scenarios, controllers = build_all(cfg)
-    tcfg, dt = cfg["tuning"], cfg["simulation"]["dt"]
-    train = tcfg["train_roads"]
-    road_kw = dict(
-        road_class=train["road_class"],
-        speed=train["speed"],
-        n_wheels=model.n_corners,
-        tracks=train["tracks"],
-        fade_in=train["fade_in"],
-    )
-    if train["tracks"] == "correlated":
-        road_kw["correlation"] = train["correlation"]
-    key = jax.random.PRNGKey(tcfg["seed"])
-    fmodel = fast.front_axle(linear=cfg["model"]["linear"])
-    c = tcfg["cost"]
-    ref_roads = fast.iso8608_batch(
-        jax.random.fold_in(key, 2**30),
-        train["duration"],
-        dt,
-        max(train["batch"], 8),
-        dtype=jnp.float32,
-        **road_kw,
-    )
-    refs = fast.references_from(
-        fmodel,
-        vehicle,
-        fast.passive(),
-        (),
-        ref_roads,
-        dt,
-        skip=c["skip"],
-        force_scale=c["force_scale"],
-    )
-    cost = CostSpec(
-        weights=CostWeights(
-            c["ride"],
-            c["handling"],
-            c["travel"],
-            c["effort"],
-            c["travel_penalty"],
-            c["force_penalty"],
-        ),
-        references=refs,
-        travel_limit=c["travel_limit"],
-        force_limit=c["force_limit"],
-        skip=c["skip"],
-    )
-    o = tcfg["optimiser"]
-    opt = OptimiserSpec(
-        o["name"],
-        o["learning_rate"],
-        o["schedule"],
-        o["clip_norm"],
-        o["steps"],
-        o["patience"],
-        o["min_delta"],
-    )
+    setup = tuning_setup(cfg, model, vehicle)
     seed = next(b for b in controllers if b.name == "flc")
-    tunable = make_tunable(seed.spec, seed.params, model, FAMILY_GROUPS["fuzzy"])
+    tunable = make_tunable(seed.spec, seed.params, model, family_groups(seed.spec))
     tunable = tunable._replace(
-        raw=jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), tunable.raw)
+        raw=jax.tree_util.tree_map(lambda x: jnp.asarray(x, setup.dtype), tunable.raw)
     )
     heldout = next(s for s in scenarios if s.name == "iso_c_heldout")
     return dict(
         cfg=cfg,
         model=model,
-        fmodel=fmodel,
+        fmodel=fast.front_axle(linear=cfg["model"]["linear"]),
         vehicle=vehicle,
-        dt=dt,
-        train=train,
-        road_kw=road_kw,
-        key=jax.random.fold_in(key, 0),
-        cost=cost,
-        opt=opt,
+        dt=setup.dt,
+        setup=setup,
+        train=cfg["tuning"]["train_roads"],
+        key=jax.random.fold_in(setup.key, 0),  # the first tuned controller's key in tune.py
+        cost=setup.cost,
+        opt=setup.optimiser,
         seed=seed,
         tunable=tunable,
-        heldout=heldout.roads.astype(jnp.float32),
+        heldout=heldout.roads.astype(setup.dtype),
     )
 
 
@@ -138,29 +85,27 @@ def heldout_cost(s, params):
 
 
 def run_variant(s, label, roads_kind, loss_kind, max_steps=None):
-    dt, train = s["dt"], s["train"]
+    dt, train, setup = s["dt"], s["train"], s["setup"]
     if roads_kind == "fast":
+        sample_roads = setup.sample_roads  # what python -m suspjax.tune uses now
+    else:
+        t_train = road_lib.time_grid(train["duration"], dt, dtype=setup.dtype)
 
         def sample_roads(k):
-            return fast.iso8608_batch(
-                k, train["duration"], dt, train["batch"], dtype=jnp.float32, **s["road_kw"]
-            )
-    else:
-        t_train = road_lib.time_grid(train["duration"], dt, dtype=jnp.float32)
-
-        def sample_roads(k):
-            return road_lib.iso8608_batch(k, t_train, train["batch"], **s["road_kw"]).astype(
-                jnp.float32
+            return road_lib.iso8608_batch(k, t_train, train["batch"], **setup.road_options).astype(
+                setup.dtype
             )
 
-    if loss_kind == "fast":
-        loss = fast.make_loss(
-            s["fmodel"], fast.fuzzy_controller(), s["tunable"], s["vehicle"], dt, s["cost"]
-        )
-    else:
-        loss = make_loss(
-            s["model"], s["seed"].controller, s["tunable"], s["vehicle"], dt, s["cost"]
-        )
+    loss = make_tuning_loss(
+        s["cfg"],
+        s["model"],
+        s["seed"],
+        s["tunable"],
+        s["vehicle"],
+        dt,
+        s["cost"],
+        use_fast=loss_kind == "fast",
+    )
     opt = s["opt"] if max_steps is None else s["opt"]._replace(steps=max_steps)
     t0 = time.perf_counter()
     result = tune(

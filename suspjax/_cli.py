@@ -7,9 +7,12 @@ value and what is allowed; no traceback unless ``--debug``), 3 a run diverged
 
 from __future__ import annotations
 
+import os
 import sys
+import tempfile
 import traceback
 from collections.abc import Callable
+from pathlib import Path
 
 from suspjax.schema import ConfigError
 
@@ -38,3 +41,25 @@ def enable_dtype(dtype: str) -> None:
         import jax
 
         jax.config.update("jax_enable_x64", True)
+
+
+def prepare_out_dir(path: str | Path, option: str = "--out") -> Path:
+    """Create the output folder and prove it writable before any work is done.
+
+    A folder that cannot be created or written is a usage error (exit 2), reported with
+    the option, the path and the operating system's reason, not a traceback at the end of
+    a long run.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(option, str(path), "is a file; give a folder (created if missing)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise ConfigError(
+            option, str(path), f"cannot be written ({err.strerror}); give a writable folder"
+        ) from None
+    return path

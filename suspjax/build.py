@@ -15,11 +15,12 @@ import numpy as np
 
 from suspjax import roads as road_lib
 from suspjax.controllers import faults, fuzzy, lqr
+from suspjax.controllers import preview as preview_lib
 from suspjax.controllers.base import Controller
 from suspjax.controllers.fuzzy_pd import FuzzyPDParams, fuzzy_pd
 from suspjax.controllers.passive import passive
 from suspjax.controllers.skyhook import SkyhookParams, skyhook
-from suspjax.models import Model, front_axle, quarter_car
+from suspjax.models import Model, front_axle, full_car, quarter_car
 from suspjax.schema import ConfigError
 
 #: RK4's stability boundary along the imaginary axis is |λ| dt = 2.83, on the negative
@@ -59,6 +60,8 @@ def build_model(model_cfg: dict) -> tuple[Model, Any]:
     )
     if model_cfg["type"] == "front_axle":
         model = front_axle(linear=model_cfg["linear"], **options)
+    elif model_cfg["type"] == "full_car":
+        model = full_car(linear=model_cfg["linear"], **options)
     else:
         model = quarter_car(**options)
     overrides = {k: v for k, v in model_cfg["params"].items() if v is not None}
@@ -80,19 +83,39 @@ def check_time_step(model: Model, vehicle: Any, dt: float, path: str = "simulati
         )
 
 
-def build_scenario(spec: dict, model: Model, duration: float, dt: float, dtype) -> Scenario:
-    """Sample one scenario's roads on the simulation grid."""
+def wheel_options(model: Model, vehicle: Any, speed: float) -> dict:
+    """Road keyword arguments for ``model``'s wheels at ``speed`` (m/s): ``n_wheels`` and, on
+    the full car, ``rear_delay = wheelbase / speed`` (s)."""
+    options: dict[str, Any] = {"n_wheels": model.n_corners}
+    if model.n_corners == 4:
+        if speed is None:
+            raise ConfigError("road.speed", speed, "the full car needs the speed (m/s) > 0")
+        wheelbase = float(vehicle.front_axle_distance) + float(vehicle.rear_axle_distance)
+        options["rear_delay"] = wheelbase / float(speed)
+    return options
+
+
+def build_scenario(
+    spec: dict, model: Model, duration: float, dt: float, dtype, vehicle: Any = None
+) -> Scenario:
+    """Sample one scenario's roads on the simulation grid.
+
+    ``vehicle`` (default: the model's default parameters) sets the full car's wheelbase,
+    hence the delay of its rear wheels (wheelbase / the road's speed).
+    """
     t = road_lib.time_grid(duration, dt)
     road = dict(spec["road"])
     kind = road.pop("type")
-    n_wheels = model.n_corners
+    vehicle = model.default_params() if vehicle is None else vehicle
+    # Roads given in time carry a speed only for the rear-wheel delay.
+    timed = kind in ("step", "double_step", "sine_sweep")
+    speed = road.pop("speed", None) if timed else road.get("speed")
+    wheels = wheel_options(model, vehicle, speed)
     if kind == "iso8608":
         seed, n_roads = road.pop("seed"), road.pop("n_roads")
         if road["tracks"] != "correlated":
             road.pop("correlation")
-        roads = road_lib.iso8608_batch(
-            jax.random.PRNGKey(seed), t, n_roads, n_wheels=n_wheels, **road
-        )
+        roads = road_lib.iso8608_batch(jax.random.PRNGKey(seed), t, n_roads, **wheels, **road)
         step_like = False
     else:
         fn = {
@@ -104,17 +127,9 @@ def build_scenario(spec: dict, model: Model, duration: float, dt: float, dtype) 
         }[kind]
         if kind == "sine_sweep" and road["sweep_time"] is None:
             road["sweep_time"] = duration - road["start"]
-        roads = fn(t, n_wheels=n_wheels, **road)[None]
+        roads = fn(t, **wheels, **road)[None]
         step_like = kind in ("step", "double_step", "obstacle", "bump")
     return Scenario(spec["name"], jnp.asarray(roads, dtype), step_like, spec)
-
-
-_FAULTS = {
-    "dead_left": lambda c: faults.dead_corner(c, 0),
-    "dead_right": lambda c: faults.dead_corner(c, 1),
-    "single_left": lambda c: faults.single_controller(c, 0),
-    "single_right": lambda c: faults.single_controller(c, 1),
-}
 
 
 def _given(spec: dict, *names: str) -> dict:
@@ -142,9 +157,18 @@ def build_controller(
         controller, params = lqr.state_feedback(), _lqr_params(spec, model, vehicle, path)
     else:  # the schema refuses other types
         raise ConfigError(f"{path}.type", kind, "unknown controller type")
+    preview = spec.get("preview") or {}
+    if preview.get("horizon", 0.0) > 0:
+        # The base force plus Σ_j g_j·(road ahead − road now); gains start at 0 (the base).
+        window = preview_lib.preview_spec(preview["horizon"], preview["step"])
+        controller = preview_lib.with_preview(controller, *window)
+        params = preview_lib.PreviewParams(params, preview_lib.zero_gains(window.n_points))
     fault = spec.get("fault", "none")
     if fault != "none":
-        controller = _FAULTS[fault](controller)
+        try:
+            controller = faults.from_name(controller, fault, model.corner_names)
+        except ValueError as err:
+            raise ConfigError(f"{path}.fault", fault, str(err)) from None
     return BuiltController(spec["name"], controller, params, spec)
 
 
@@ -205,7 +229,8 @@ def build_all(cfg: dict):
     check_time_step(model, vehicle, sim["dt"])
     dtype = jnp.float64 if sim["dtype"] == "float64" else jnp.float32
     scenarios = [
-        build_scenario(s, model, sim["duration"], sim["dt"], dtype) for s in cfg["scenarios"]
+        build_scenario(s, model, sim["duration"], sim["dt"], dtype, vehicle)
+        for s in cfg["scenarios"]
     ]
     controllers = [
         build_controller(c, model, vehicle, sim["dt"], f"controllers[{i}]")

@@ -13,12 +13,28 @@ from typing import Any
 import yaml
 
 from suspjax.models.front_axle import FrontAxleParams
+from suspjax.models.full_car import FULL_CAR_CORNERS, FullCarParams
 from suspjax.models.quarter_car import QuarterCarParams
 from suspjax.schema import REQUIRED, ConfigError, Key, ListOf, Section, Variant, markdown, validate
 
-MODEL_TYPES = ("front_axle", "quarter_car")
+MODEL_TYPES = ("front_axle", "quarter_car", "full_car")
 SIDES = ("both", "left", "right")
-FAULTS = ("none", "dead_left", "dead_right", "single_left", "single_right")
+#: Corner names per model type: the fault names' suffixes (dead_<corner>, single_<corner>).
+CORNERS = {"quarter_car": ("",), "front_axle": ("left", "right"), "full_car": FULL_CAR_CORNERS}
+FAULTS = ("none",) + tuple(
+    f"{kind}_{corner}"
+    for corners in (CORNERS["front_axle"], FULL_CAR_CORNERS)
+    for kind in ("dead", "single")
+    for corner in corners
+)
+#: Vehicle quantities robust tuning can spread (tuning.vehicle_distribution).
+ROBUST_QUANTITIES = (
+    "sprung_mass",
+    "unsprung_mass",
+    "spring_stiffness",
+    "damping",
+    "tire_stiffness",
+)
 
 _PARAM_UNITS = {
     "mass": "kg",
@@ -26,6 +42,7 @@ _PARAM_UNITS = {
     "stiffness": "N/m",
     "damping": "N·s/m",
     "half_track": "m",
+    "axle_distance": "m",
     "force_limit": "N",
     "time_constant": "s",
     "smoothing": "N",
@@ -53,14 +70,22 @@ def _check_model(out: dict, path: str) -> None:
         raise ConfigError(f"{path}.linear", True, "the quarter car is linear already; use false")
 
 
-_PARAMS = {"front_axle": FrontAxleParams, "quarter_car": QuarterCarParams}
+_PARAMS = {
+    "front_axle": FrontAxleParams,
+    "quarter_car": QuarterCarParams,
+    "full_car": FullCarParams,
+}
 _all_params = {f.name: f for cls in _PARAMS.values() for f in dataclasses.fields(cls)}
 
 
 def _param_doc(name: str) -> str:
     seeds = [
         f"{label} {f.default:g}"
-        for label, cls in (("front axle", FrontAxleParams), ("quarter car", QuarterCarParams))
+        for label, cls in (
+            ("front axle", FrontAxleParams),
+            ("quarter car", QuarterCarParams),
+            ("full car", FullCarParams),
+        )
         for f in dataclasses.fields(cls)
         if f.name == name
     ]
@@ -71,7 +96,12 @@ MODEL = Section(
     "model",
     (
         Key("type", "str", "front_axle", choices=MODEL_TYPES, doc="vehicle model (SPEC §3)"),
-        Key("linear", "bool", False, doc="small-angle front axle (sin φ = φ, cos φ = 1)"),
+        Key(
+            "linear",
+            "bool",
+            False,
+            doc="small-angle front axle or full car (sin φ = φ, cos φ = 1, the same for θ)",
+        ),
         Key("tire_liftoff", "bool", False, doc="let tires leave the ground (smoothed)"),
         Key(
             "force_limit",
@@ -154,8 +184,37 @@ SIMULATION = Section(
     doc="Integration and scoring.",
 )
 
-_side = Key("side", "str", "both", choices=SIDES, doc="which wheel(s) see the road")
+_side = Key(
+    "side",
+    "str",
+    "both",
+    choices=SIDES,
+    doc="which wheel(s) see the road (full car: left = both left wheels)",
+)
 _pos = dict(minimum=0.0, exclusive_minimum=True)
+
+
+def _height(default: float, doc: str) -> Key:
+    """A road's ``height`` key, m (either sign: a step or bump may go down)."""
+    return Key("height", "float", default, unit="m", doc=doc)
+
+
+def _time(name: str, default: float, doc: str) -> Key:
+    """A road time key (a start, a ramp duration), s, >= 0."""
+    return Key(name, "float", default, unit="s", minimum=0.0, doc=doc)
+
+
+def _speed(default: float, doc: str) -> Key:
+    """A road's vehicle ``speed`` key, m/s, > 0."""
+    return Key("speed", "float", default, unit="m/s", **_pos, doc=doc)
+
+
+#: Roads given in time carry a speed only for the full car's rear-wheel delay.
+_rear_speed = _speed(
+    20.0,
+    "vehicle speed; only the full car uses it: its rear wheels meet the road "
+    "wheelbase / speed after the front ones",
+)
 
 ROAD = Variant(
     "road",
@@ -163,16 +222,10 @@ ROAD = Variant(
         "step": Section(
             "step",
             (
-                Key("height", "float", 0.05, unit="m", doc="step height"),
-                Key("start", "float", 0.5, unit="s", minimum=0.0, doc="time of the step"),
-                Key(
-                    "rise_time",
-                    "float",
-                    0.0,
-                    unit="s",
-                    minimum=0.0,
-                    doc="raised-cosine ramp; 0 = ideal",
-                ),
+                _height(0.05, "step height"),
+                _time("start", 0.5, "time of the step"),
+                _time("rise_time", 0.0, "raised-cosine ramp; 0 = ideal"),
+                _rear_speed,
                 _side,
             ),
             doc="A step (one-sided with side: left/right).",
@@ -180,16 +233,9 @@ ROAD = Variant(
         "double_step": Section(
             "double_step",
             (
-                Key("height", "float", 0.05, unit="m", doc="first step height"),
-                Key("start", "float", 0.5, unit="s", minimum=0.0, doc="time of the first step"),
-                Key(
-                    "second_start",
-                    "float",
-                    2.5,
-                    unit="s",
-                    minimum=0.0,
-                    doc="time of the second step",
-                ),
+                _height(0.05, "first step height"),
+                _time("start", 0.5, "time of the first step"),
+                _time("second_start", 2.5, "time of the second step"),
                 Key(
                     "second_height",
                     "float",
@@ -198,7 +244,8 @@ ROAD = Variant(
                     unit="m",
                     doc="second step height (null: same as height); cumulative",
                 ),
-                Key("rise_time", "float", 0.0, unit="s", minimum=0.0, doc="ramp of each step"),
+                _time("rise_time", 0.0, "ramp of each step"),
+                _rear_speed,
                 _side,
             ),
             doc="The thesis's two consecutive step inputs.",
@@ -206,9 +253,9 @@ ROAD = Variant(
         "obstacle": Section(
             "obstacle",
             (
-                Key("height", "float", 0.035, unit="m", doc="obstacle height (paper 001)"),
-                Key("start", "float", 1.0, unit="s", minimum=0.0, doc="time the obstacle is met"),
-                Key("speed", "float", 20.0, unit="m/s", **_pos, doc="vehicle speed (72 km/h)"),
+                _height(0.035, "obstacle height (paper 001)"),
+                _time("start", 1.0, "time the obstacle is met"),
+                _speed(20.0, "vehicle speed (72 km/h)"),
                 Key(
                     "ramp_length",
                     "float",
@@ -224,10 +271,10 @@ ROAD = Variant(
         "bump": Section(
             "bump",
             (
-                Key("height", "float", 0.05, unit="m", doc="bump height"),
+                _height(0.05, "bump height"),
                 Key("length", "float", 1.0, unit="m", **_pos, doc="bump length"),
-                Key("speed", "float", 10.0, unit="m/s", **_pos, doc="vehicle speed"),
-                Key("start", "float", 0.5, unit="s", minimum=0.0, doc="time the bump is met"),
+                _speed(10.0, "vehicle speed"),
+                _time("start", 0.5, "time the bump is met"),
                 _side,
             ),
             doc="A half-cosine (1 − cos) bump.",
@@ -238,7 +285,7 @@ ROAD = Variant(
                 Key("amplitude", "float", 0.01, unit="m", doc="road amplitude"),
                 Key("f_start", "float", 0.5, unit="Hz", **_pos, doc="start frequency"),
                 Key("f_end", "float", 20.0, unit="Hz", **_pos, doc="end frequency"),
-                Key("start", "float", 0.0, unit="s", minimum=0.0, doc="sweep start"),
+                _time("start", 0.0, "sweep start"),
                 Key(
                     "sweep_time",
                     "float",
@@ -249,6 +296,7 @@ ROAD = Variant(
                     doc="sweep duration (null: to the end of the run)",
                 ),
                 Key("method", "str", "log", choices=("linear", "log"), doc="frequency law"),
+                _rear_speed,
                 _side,
             ),
             doc="A sine sweep (chirp) in road height.",
@@ -257,7 +305,7 @@ ROAD = Variant(
             "iso8608",
             (
                 Key("road_class", "str", "C", choices=tuple("ABCDEFGH"), doc="ISO 8608 class"),
-                Key("speed", "float", 20.0, unit="m/s", **_pos, doc="vehicle speed"),
+                _speed(20.0, "vehicle speed"),
                 Key(
                     "seed",
                     "int",
@@ -273,7 +321,8 @@ ROAD = Variant(
                     "str",
                     "correlated",
                     choices=("identical", "independent", "correlated"),
-                    doc="left/right tracks (front axle)",
+                    doc="left/right tracks (front axle, full car; the full car's rear wheels "
+                    "run in the front wheels' tracks, wheelbase / speed later)",
                 ),
                 Key(
                     "correlation",
@@ -283,7 +332,7 @@ ROAD = Variant(
                     maximum=1.0,
                     doc="left/right correlation coefficient ρ, tracks: correlated (coherence ρ²)",
                 ),
-                Key("fade_in", "float", 0.5, unit="s", minimum=0.0, doc="smooth start of the road"),
+                _time("fade_in", 0.5, "smooth start of the road"),
             ),
             doc="Random roads after ISO 8608 (SPEC §4).",
         ),
@@ -306,20 +355,47 @@ _fault = Key(
     "none",
     choices=FAULTS,
     doc="thesis §6.4–6.5: one controller dead, or one controller (fed by one wheel) "
-    "driving both actuators",
+    "driving every actuator; <corner> is left/right (front axle) or front_left, "
+    "front_right, rear_left, rear_right (full car)",
 )
 _name = Key("name", "str", doc="controller name (metrics.json key)")
+_preview = Section(
+    "preview",
+    (
+        Key(
+            "horizon",
+            "float",
+            0.0,
+            unit="s",
+            minimum=0.0,
+            maximum=10.0,
+            doc="look-ahead time of the road preview; 0 = no preview; a multiple of step",
+        ),
+        Key(
+            "step",
+            "float",
+            0.01,
+            unit="s",
+            **_pos,
+            doc="time between preview points; a multiple of simulation.dt / 2",
+        ),
+    ),
+    doc="Road preview (docs/PREVIEW_ROBUST.md): the controller also sees the road "
+    "height ahead, relative to the road under the wheel, and adds u = Σ_j g_j·w_j "
+    "(gains g_j, N/m, start at 0, tuned as group `preview`).",
+)
 
 CONTROLLER = Variant(
     "controller",
     {
-        "passive": Section("passive", (_name, _fault), doc="u = 0"),
+        "passive": Section("passive", (_name, _fault, _preview), doc="u = 0"),
         "skyhook": Section(
             "skyhook",
             (
                 _name,
                 Key("sky_damping", "float", 2000.0, unit="N·s/m", minimum=0.0, doc="c_sky"),
                 _fault,
+                _preview,
             ),
             doc="u = −c_sky ż_s per corner",
         ),
@@ -356,6 +432,7 @@ CONTROLLER = Variant(
                 ),
                 Key("saturate_inputs", "bool", True, doc="clip inputs to the universes"),
                 _fault,
+                _preview,
             ),
             doc="The thesis's Gaussian fuzzy controller, one per wheel (SPEC §5.2).",
         ),
@@ -399,6 +476,7 @@ CONTROLLER = Variant(
                     doc="force clip (null: paper's 500 N)",
                 ),
                 _fault,
+                _preview,
             ),
             doc="Paper 001's fuzzy PD (SPEC §5.3); null keeps suspjax's documented default.",
         ),
@@ -454,6 +532,7 @@ CONTROLLER = Variant(
                 Key("q_diag", "list[float]", None, nullable=True, doc="user: diagonal of Q"),
                 Key("r_diag", "list[float]", None, nullable=True, doc="user: diagonal of R"),
                 _fault,
+                _preview,
             ),
             doc="LQR on the linearised model (SPEC §5.4).",
         ),
@@ -493,7 +572,14 @@ TUNE_ITEM = Section(
             doc="parameter groups to tune (null: all of the family's); fuzzy: centres, widths, "
             "rule_outputs, output_gain, input_scaling; passive: spring_stiffness, damping; "
             "skyhook: sky_damping, spring_stiffness, damping; lqr: weights; "
-            "fuzzy_pd: scaling, gain_ranges",
+            "fuzzy_pd: scaling, gain_ranges; any controller with a preview: also preview",
+        ),
+        Key(
+            "robust",
+            "bool",
+            False,
+            doc="draw each training road's vehicle from tuning.vehicle_distribution "
+            "(false: the nominal vehicle)",
         ),
     ),
     doc="One controller to tune.",
@@ -626,6 +712,68 @@ TUNING = Section(
             ),
             doc="The cost (suspjax/cost.py): terms normalised by the seed passive suspension.",
         ),
+        Section(
+            "vehicle_distribution",
+            tuple(
+                Key(
+                    q,
+                    "float",
+                    0.0,
+                    minimum=0.0,
+                    maximum=0.9,
+                    doc=f"relative half-range of {what}: factor uniform in [1 − h, 1 + h]",
+                )
+                for q, what in (
+                    ("sprung_mass", "the sprung mass (and, with scale_inertia, the inertias)"),
+                    ("unsprung_mass", "the unsprung masses"),
+                    ("spring_stiffness", "the spring rates"),
+                    ("damping", "the damper rates"),
+                    ("tire_stiffness", "the tire stiffnesses"),
+                )
+            )
+            + (
+                Key(
+                    "independent_sides",
+                    "bool",
+                    False,
+                    doc="draw left and right (every corner) separately; false: one draw per "
+                    "quantity for all corners",
+                ),
+                Key(
+                    "scale_inertia",
+                    "bool",
+                    True,
+                    doc="scale the body inertias with the sprung-mass factor (same radius of "
+                    "gyration)",
+                ),
+                Key(
+                    "held_out",
+                    "int",
+                    0,
+                    minimum=0,
+                    maximum=10000,
+                    doc="held-out vehicles scored after tuning (0: none)",
+                ),
+                Key(
+                    "held_out_seed",
+                    "int",
+                    1,
+                    minimum=0,
+                    doc="seed of the held-out vehicles (independent of the training draws)",
+                ),
+                Key(
+                    "held_out_scenario",
+                    "str",
+                    None,
+                    nullable=True,
+                    doc="scenario whose roads every held-out vehicle drives (null: the first "
+                    "iso8608 scenario)",
+                ),
+            ),
+            doc="Robust tuning (docs/PREVIEW_ROBUST.md): a vehicle per training road drawn "
+            "from fold_in(key, step), for tune items with robust: true; and held-out "
+            "vehicles for every controller.",
+        ),
     ),
     doc="Tuning (python -m suspjax.tune).",
 )
@@ -639,7 +787,7 @@ TUNE_SCHEMA = Section(
 
 
 def _check_tuning(cfg: dict) -> None:
-    from suspjax.parameterise import FAMILY_GROUPS
+    from suspjax.parameterise import family_groups
 
     by_name = {c["name"]: c for c in cfg["controllers"]}
     names = set(by_name)
@@ -652,7 +800,7 @@ def _check_tuning(cfg: dict) -> None:
                 "allowed: one of the controllers' names " + str(sorted(by_name)),
             )
         spec = by_name[item["controller"]]
-        groups = FAMILY_GROUPS.get(spec["type"])
+        groups = family_groups(spec)
         if spec.get("fault", "none") != "none":
             raise ConfigError(
                 f"{path}.controller",
@@ -678,6 +826,53 @@ def _check_tuning(cfg: dict) -> None:
         names.add(tuned)
 
 
+def _check_preview_robust(cfg: dict) -> None:
+    """Preview windows on the road grid; robust items need a distribution; held-out roads."""
+    half = cfg["simulation"]["dt"] / 2
+    for i, c in enumerate(cfg["controllers"]):
+        preview, path = c["preview"], f"controllers[{i}].preview"
+        if preview["horizon"] == 0:
+            continue
+        stride = preview["step"] / half
+        if abs(stride - round(stride)) > 1e-6 * stride:
+            raise ConfigError(
+                f"{path}.step", preview["step"], f"a multiple of simulation.dt / 2 = {half:g} s"
+            )
+        n = preview["horizon"] / preview["step"]
+        if round(n) < 1 or abs(n - round(n)) > 1e-6 * n:
+            raise ConfigError(
+                f"{path}.horizon",
+                preview["horizon"],
+                f"a positive multiple of preview.step = {preview['step']:g} s",
+            )
+    dist = cfg["tuning"]["vehicle_distribution"]
+    spread = [q for q in ROBUST_QUANTITIES if dist[q] > 0]
+    for i, item in enumerate(cfg["tuning"]["tune"]):
+        if item["robust"] and not spread:
+            raise ConfigError(
+                f"tuning.tune[{i}].robust",
+                True,
+                "needs a spread: set at least one of tuning.vehicle_distribution."
+                + ", ".join(ROBUST_QUANTITIES)
+                + " > 0",
+            )
+    if dist["held_out"] > 0:
+        path = "tuning.vehicle_distribution.held_out_scenario"
+        names = [s["name"] for s in cfg["scenarios"]]
+        if dist["held_out_scenario"] is not None and dist["held_out_scenario"] not in names:
+            raise ConfigError(path, dist["held_out_scenario"], f"allowed: one of {names}")
+        if dist["held_out_scenario"] is None and not any(
+            s["road"]["type"] == "iso8608" for s in cfg["scenarios"]
+        ):
+            raise ConfigError(path, None, "name a scenario: there is no iso8608 scenario")
+        if not spread:
+            raise ConfigError(
+                "tuning.vehicle_distribution.held_out",
+                dist["held_out"],
+                "held-out vehicles need a spread (a relative half-range > 0)",
+            )
+
+
 def _check_faults(cfg: dict) -> None:
     if cfg["model"]["type"] == "quarter_car":
         for i, c in enumerate(cfg["controllers"]):
@@ -699,6 +894,128 @@ def _check_faults(cfg: dict) -> None:
                 raise ConfigError(
                     f"scenarios[{i}].road.side", side, "the quarter car has one wheel: 'both'"
                 )
+        return
+    corners = CORNERS[cfg["model"]["type"]]
+    allowed = ("none",) + tuple(f"{k}_{c}" for k in ("dead", "single") for c in corners)
+    for i, c in enumerate(cfg["controllers"]):
+        if c.get("fault", "none") not in allowed:
+            raise ConfigError(
+                f"controllers[{i}].fault",
+                c["fault"],
+                f"the {cfg['model']['type']} model's faults are " + ", ".join(allowed),
+            )
+        if cfg["model"]["type"] == "full_car" and c["type"] == "lqr":  # noqa: SIM102
+            if c["weights"] == "printed_gain":
+                raise ConfigError(
+                    f"controllers[{i}].weights",
+                    c["weights"],
+                    "the printed thesis gain is for the front axle only",
+                )
+
+
+#: Fewest steps a simulated or training road may have (a shorter run scores nothing).
+MIN_STEPS = 10
+#: Most road-steps (roads × steps) one scenario or training batch may hold: a scenario keeps
+#: every signal of every step (~100 bytes per road-step), so this is about 5 GB.
+MAX_ROAD_STEPS = 50_000_000
+
+
+def _steps(duration: float, dt: float, path: str) -> int:
+    """The whole number of steps ``duration / dt``; refuse too few or a fractional count."""
+    ratio = duration / dt
+    n = round(ratio)
+    if n < MIN_STEPS:
+        raise ConfigError(
+            path,
+            duration,
+            f"at least {MIN_STEPS} steps of dt = {dt:g} s, i.e. >= {MIN_STEPS * dt:g} s",
+        )
+    if abs(ratio - n) > 1e-6 * max(n, 1):
+        raise ConfigError(
+            path, duration, f"a whole number of steps dt = {dt:g} s (e.g. {n * dt:g} s)"
+        )
+    return n
+
+
+def _check_budget(n_roads: int, n_steps: int, path: str) -> None:
+    if n_roads * n_steps > MAX_ROAD_STEPS:
+        raise ConfigError(
+            path,
+            n_roads,
+            f"{n_roads} roads × {n_steps} steps = {n_roads * n_steps:.3g} road-steps exceeds "
+            f"{MAX_ROAD_STEPS:.0e} (memory); use fewer roads or a shorter duration",
+        )
+
+
+def _check_before(value, limit, path: str, what: str) -> None:
+    if value is not None and value >= limit:
+        raise ConfigError(path, value, f"must be < {what} ({limit:g} s)")
+
+
+def _check_scenario_times(cfg: dict, n_steps: int) -> None:
+    sim = cfg["simulation"]
+    duration, dt = sim["duration"], sim["dt"]
+    for i, scenario in enumerate(cfg["scenarios"]):
+        road, path = scenario["road"], f"scenarios[{i}].road"
+        kind = road["type"]
+        if kind in ("step", "double_step", "obstacle", "bump", "sine_sweep"):
+            _check_before(road["start"], duration, f"{path}.start", "simulation.duration")
+        if kind == "double_step":
+            if road["second_start"] <= road["start"]:
+                raise ConfigError(
+                    f"{path}.second_start",
+                    road["second_start"],
+                    f"must be > start ({road['start']:g} s)",
+                )
+            _check_before(
+                road["second_start"], duration, f"{path}.second_start", "simulation.duration"
+            )
+        if kind == "sine_sweep":
+            nyquist = 0.5 / dt
+            for name in ("f_start", "f_end"):
+                if road[name] >= nyquist:
+                    raise ConfigError(
+                        f"{path}.{name}",
+                        road[name],
+                        f"must be below the Nyquist frequency 1 / (2 dt) = {nyquist:g} Hz",
+                    )
+            if road["method"] == "log" and road["f_end"] == road["f_start"]:
+                raise ConfigError(
+                    f"{path}.f_end", road["f_end"], "must differ from f_start for a log sweep"
+                )
+        if kind == "iso8608":
+            _check_budget(road["n_roads"], n_steps, f"{path}.n_roads")
+
+
+def _check_ranges(cfg: dict) -> None:
+    for i, c in enumerate(cfg["controllers"]):
+        if c["type"] != "fuzzy_pd":
+            continue
+        for lo, hi in (("kp_min", "kp_max"), ("kd_min", "kd_max")):
+            if c[lo] is not None and c[hi] is not None and c[lo] > c[hi]:
+                raise ConfigError(f"controllers[{i}].{hi}", c[hi], f"must be >= {lo} ({c[lo]:g})")
+
+
+def _check_sanity(cfg: dict) -> None:
+    """Checks across keys: durations and step counts, times inside the run, memory."""
+    sim = cfg["simulation"]
+    n_steps = _steps(sim["duration"], sim["dt"], "simulation.duration")
+    _check_before(
+        sim["metrics_skip"], sim["duration"], "simulation.metrics_skip", "simulation.duration"
+    )
+    _check_scenario_times(cfg, n_steps)
+    _check_ranges(cfg)
+    tuning = cfg["tuning"]
+    if tuning["tune"]:
+        train = tuning["train_roads"]
+        n_train = _steps(train["duration"], sim["dt"], "tuning.train_roads.duration")
+        _check_before(
+            tuning["cost"]["skip"],
+            train["duration"],
+            "tuning.cost.skip",
+            "tuning.train_roads.duration",
+        )
+        _check_budget(train["batch"], n_train, "tuning.train_roads.batch")
 
 
 def read_yaml(path: str | Path) -> Any:
@@ -711,7 +1028,11 @@ def read_yaml(path: str | Path) -> Any:
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as err:
-        raise ConfigError("<file>", str(path), f"is not valid YAML: {err}") from None
+        # One line: what is wrong and where (PyYAML's own message spans several lines).
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ConfigError("<file>", str(path), f"is not valid YAML: {problem}{where}") from None
 
 
 def load_config(path_or_data: str | Path | dict) -> dict:
@@ -719,10 +1040,13 @@ def load_config(path_or_data: str | Path | dict) -> dict:
 
     One schema serves ``simulate`` and ``tune`` (a config file can be used by both).
     """
-    data = path_or_data if isinstance(path_or_data, dict) else read_yaml(path_or_data)
+    is_path = isinstance(path_or_data, str | Path)
+    data = read_yaml(path_or_data) if is_path else path_or_data
     cfg = validate(TUNE_SCHEMA, data)
     _check_faults(cfg)
     _check_tuning(cfg)
+    _check_preview_robust(cfg)
+    _check_sanity(cfg)
     return cfg
 
 

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from suspjax import metrics as metric_lib
-from suspjax.build import BuiltController, Scenario
+from suspjax.build import BuiltController, Scenario, build_all
 from suspjax.cost import CostSpec, cost_terms
 from suspjax.models import Model
 from suspjax.rollout import simulate_batch
@@ -24,7 +24,8 @@ STEP_METRICS = ("settling_time", "overshoot")
 
 
 def _base_name(name: str) -> str:
-    for suffix in ("_left", "_right"):
+    # Longest suffix first: "_front_left" also ends with "_left".
+    for suffix in ("_front_left", "_front_right", "_rear_left", "_rear_right", "_left", "_right"):
         if name.endswith(suffix):
             return name[: -len(suffix)]
     return name
@@ -50,13 +51,34 @@ class Divergence(NamedTuple):
     road: int
     time: float
     body_displacement: list[float]
+    #: The last healthy sample of the state-like signals, name -> per-corner values
+    #: (see :data:`DIVERGENCE_SIGNALS`).
+    last_sample: dict | None = None
 
     def message(self) -> str:
-        z = ", ".join(f"{x:.3g}" for x in self.body_displacement)
+        def values(xs):
+            return "[" + ", ".join(f"{x:.3g}" for x in xs) + "]"
+
+        sample = self.last_sample or {"body_displacement": self.body_displacement}
+        state = ", ".join(
+            f"{name} {values(sample[name])} {DIVERGENCE_SIGNALS[name]}"
+            for name in DIVERGENCE_SIGNALS
+            if name in sample
+        )
         return (
             f"controller {self.controller!r} diverged on scenario {self.scenario!r} "
-            f"(road {self.road}) at t = {self.time:.4f} s; body displacement just before: [{z}] m"
+            f"(road {self.road}) at t = {self.time:.4f} s; state just before: {state}"
         )
+
+
+#: Signals a divergence report shows (per corner), with their units.
+DIVERGENCE_SIGNALS = {
+    "body_displacement": "m",
+    "body_velocity": "m/s",
+    "wheel_displacement": "m",
+    "susp_deflection": "m",
+    "force": "N",
+}
 
 
 class Evaluation(NamedTuple):
@@ -130,7 +152,12 @@ def evaluate(
                 step = int(steps[i])
                 last = max(step - 1, 0)
                 state = [float(x) for x in body[i, last]]
-                div = Divergence(built.name, scenario.name, i - lo, step * dt, state)
+                sample = {
+                    name: [float(x) for x in np.asarray(result.outputs[name][i, last])]
+                    for name in DIVERGENCE_SIGNALS
+                    if name in result.outputs
+                }
+                div = Divergence(built.name, scenario.name, i - lo, step * dt, state, sample)
                 divergences.append(div)
                 per_scenario[scenario.name] = {
                     "diverged": True,
@@ -151,6 +178,33 @@ def evaluate(
     return Evaluation(metrics, samples, time, divergences)
 
 
+class ConfigEvaluation(NamedTuple):
+    """A validated config built by :func:`~suspjax.build.build_all` and its evaluation."""
+
+    model: Model
+    vehicle: Any
+    scenarios: list[Scenario]
+    controllers: list[BuiltController]
+    evaluation: Evaluation
+
+
+def evaluate_config(cfg: dict) -> ConfigEvaluation:
+    """Build a validated config and :func:`evaluate` every controller on every scenario,
+    with the config's ``simulation`` settings (``dt``, ``travel_limit``, ``metrics_skip``)."""
+    model, vehicle, scenarios, controllers = build_all(cfg)
+    sim = cfg["simulation"]
+    evaluation = evaluate(
+        model,
+        vehicle,
+        controllers,
+        scenarios,
+        sim["dt"],
+        travel_limit=sim["travel_limit"],
+        skip=sim["metrics_skip"],
+    )
+    return ConfigEvaluation(model, vehicle, scenarios, controllers, evaluation)
+
+
 def metrics_table(metrics: dict, columns: tuple[str, ...]) -> str:
     """A fixed-width text table: one row per (scenario, controller), selected metrics."""
     widths = [max(len(c) + 2, 12) for c in columns]
@@ -165,6 +219,9 @@ def metrics_table(metrics: dict, columns: tuple[str, ...]) -> str:
             if row.get("diverged"):
                 cells = f"  DIVERGED at t = {row['divergence_time']:.3f} s"
             else:
-                cells = "".join(f"{row[c]:>16.4g}" if c in row else f"{'-':>16}" for c in columns)
+                cells = "".join(
+                    f"{row[c]:>{w}.4g}" if c in row else f"{'-':>{w}}"
+                    for c, w in zip(columns, widths, strict=True)
+                )
             lines.append(f"{scenario:<18} {name:<22}" + cells)
     return "\n".join(lines)

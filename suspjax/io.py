@@ -58,10 +58,16 @@ def write_json(path: str | Path, data: Any) -> Path:
     return write_atomic(path, json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n")
 
 
-def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
-    """Save a matplotlib figure atomically as PNG."""
+def save_figure(fig, path: str | Path, dpi: int = 110, *, close: bool = True) -> Path:
+    """Save a matplotlib figure atomically as PNG, then close it (unless ``close=False``),
+    so that a run writing many figures does not keep them all open."""
     import io
 
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
-    return write_atomic(path, buffer.getvalue())
+    path = write_atomic(path, buffer.getvalue())
+    if close:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return path

@@ -32,7 +32,7 @@ METRIC_KINDS: dict[str, str] = {
     "ride": "ride comfort (body acceleration)",
     "travel": "suspension working space",
     "handling": "road holding (tire load)",
-    "attitude": "body roll (front axle)",
+    "attitude": "body roll (front axle, full car) and pitch (full car)",
     "effort": "actuator effort",
     "step": "step response (step-like roads only)",
 }
@@ -110,10 +110,23 @@ METRICS: dict[str, MetricInfo] = {
         False,
     ),
     "rms_roll": MetricInfo(
-        "rad", "RMS of the body roll angle (front axle only).", False, "attitude", True
+        "rad", "RMS of the body roll angle (front axle, full car).", False, "attitude", True
     ),
     "rms_roll_rate": MetricInfo(
-        "rad/s", "RMS of the body roll rate (front axle only).", False, "attitude", True
+        "rad/s", "RMS of the body roll rate (front axle, full car).", False, "attitude", True
+    ),
+    "rms_pitch": MetricInfo(
+        "rad",
+        "RMS of the body pitch angle, positive nose up (full car only).",
+        False,
+        "attitude",
+        True,
+    ),
+    "rms_pitch_rate": MetricInfo(
+        "rad/s", "RMS of the body pitch rate (full car only).", False, "attitude", True
+    ),
+    "rms_pitch_acc": MetricInfo(
+        "rad/s^2", "RMS of the body pitch acceleration (full car only).", False, "attitude", True
     ),
     "rms_force": MetricInfo("N", "RMS of the applied actuator force u.", True, "effort", True),
     "peak_force": MetricInfo("N", "Maximum |applied actuator force u|.", True, "effort", False),
@@ -152,6 +165,7 @@ METRICS: dict[str, MetricInfo] = {
 }
 
 _ROLL_METRICS = ("rms_roll", "rms_roll_rate")
+_PITCH_METRICS = ("rms_pitch", "rms_pitch_rate", "rms_pitch_acc")
 _STEP_METRICS = ("settling_time", "overshoot")
 
 
@@ -176,6 +190,10 @@ def _has_roll(outputs) -> bool:
     return "roll" in outputs and "roll_rate" in outputs
 
 
+def _has_pitch(outputs) -> bool:
+    return all(k in outputs for k in ("pitch", "pitch_rate", "pitch_acc"))
+
+
 def metric_names(model, *, step_like: bool = False) -> list[str]:
     """The keys :func:`compute_metrics` returns for ``model``, in order."""
     params = model.default_params()
@@ -187,13 +205,15 @@ def metric_names(model, *, step_like: bool = False) -> list[str]:
         jnp.zeros((corners,)),
         jnp.zeros((corners,)),
     )
-    return _names(model.corner_names, _has_roll(outputs), step_like)
+    return _names(model.corner_names, _has_roll(outputs), step_like, _has_pitch(outputs))
 
 
-def _names(corner_names, has_roll: bool, step_like: bool) -> list[str]:
+def _names(corner_names, has_roll: bool, step_like: bool, has_pitch: bool = False) -> list[str]:
     names = []
     for name, info in METRICS.items():
         if name in _ROLL_METRICS and not has_roll:
+            continue
+        if name in _PITCH_METRICS and not has_pitch:
             continue
         if name in _STEP_METRICS and not step_like:
             continue
@@ -291,6 +311,11 @@ def compute_metrics(
     if has_roll:
         whole["rms_roll"] = safe_rms(window(out["roll"]))
         whole["rms_roll_rate"] = safe_rms(window(out["roll_rate"]))
+    has_pitch = _has_pitch(out)
+    if has_pitch:
+        whole["rms_pitch"] = safe_rms(window(out["pitch"]))
+        whole["rms_pitch_rate"] = safe_rms(window(out["pitch_rate"]))
+        whole["rms_pitch_acc"] = safe_rms(window(out["pitch_acc"]))
     if step_like:
         settling, overshoot = _step_metrics(out["body_displacement"], out["road"], dt)
         per_corner["settling_time"] = settling
@@ -303,7 +328,7 @@ def compute_metrics(
                 metrics[f"{name}_{corner}" if corner else name] = per_corner[name][i]
         elif name in whole:
             metrics[name] = whole[name]
-    assert list(metrics) == _names(model.corner_names, has_roll, step_like)
+    assert list(metrics) == _names(model.corner_names, has_roll, step_like, has_pitch)
     return metrics
 
 
@@ -362,9 +387,11 @@ def metrics_table_markdown() -> str:
     notes = [
         "",
         'Per-corner metrics carry the corner as a suffix, `f"{name}_{corner}"` for each corner of '
-        "the model (`_left`, `_right` on the front axle); the quarter car's single corner has no "
+        "the model (`_left`, `_right` on the front axle; `_front_left`, `_front_right`, "
+        "`_rear_left`, `_rear_right` on the full car); the quarter car's single corner has no "
         "suffix. `rms_roll` and `rms_roll_rate` exist only for models with a roll degree of "
-        "freedom, `settling_time` and `overshoot` only with `step_like=True`. Statistics leave out "
+        "freedom, `rms_pitch`, `rms_pitch_rate` and `rms_pitch_acc` only for the full car, "
+        "`settling_time` and `overshoot` only with `step_like=True`. Statistics leave out "
         "an optional warm-up `skip` (s) at the start; the Wk filter always starts at t = 0 and "
         "the step-response metrics always use the whole run. Signals are the model outputs at "
         "t_k = k dt (suspjax.rollout.SimResult); the actuator force is the applied force, "

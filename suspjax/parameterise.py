@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from suspjax.controllers import fuzzy, lqr
+from suspjax.controllers.preview import PreviewParams
 from suspjax.controllers.skyhook import SkyhookParams
 from suspjax.models import Model
 
@@ -56,6 +57,24 @@ FAMILY_GROUPS = {
     "lqr": ("weights",),
     "fuzzy_pd": ("scaling", "gain_ranges"),
 }
+
+
+#: A raw preview gain of 1 is this many N/m per second of look-ahead: the unit of ``g_j``
+#: is ``PREVIEW_GAIN_DENSITY * step`` (4000 N/m at a 10 ms step), so a kernel sampled twice
+#: as finely needs the same raw values. The preview term is feed-forward (it cannot
+#: destabilise the loop), so the unit is coarse: one Adam step of 0.05 moves a gain by 200 N/m.
+PREVIEW_GAIN_DENSITY = 4.0e5
+
+
+def has_preview(spec: dict) -> bool:
+    """Whether a ``controllers[i]`` entry asks for a road preview (``preview.horizon > 0``)."""
+    preview = spec.get("preview")
+    return bool(preview) and float(preview.get("horizon") or 0.0) > 0.0
+
+
+def family_groups(spec: dict) -> tuple[str, ...]:
+    """Every group a ``controllers[i]`` entry can tune: its family's, plus ``preview``."""
+    return FAMILY_GROUPS[spec["type"]] + (("preview",) if has_preview(spec) else ())
 
 
 def _softplus_inv(y):
@@ -214,8 +233,26 @@ def fuzzy_pd_tunable(params, free: tuple[str, ...]) -> Tunable:
     return Tunable(raw, free, to_params, FAMILY_GROUPS["fuzzy_pd"])
 
 
+def preview_tunable(base: Tunable, gains, step: float, free: tuple[str, ...]) -> Tunable:
+    """A preview-wrapped controller: the base's groups plus ``preview``, the gains ``g_j``
+    (N/m) in units of ``PREVIEW_GAIN_DENSITY * step`` (unconstrained: either sign)."""
+    if "preview" in base.raw:
+        raise ValueError("the base controller already has a preview group")
+    unit = PREVIEW_GAIN_DENSITY * float(step)
+    raw = {**base.raw, "preview": jnp.asarray(gains) / unit}
+
+    def to_params(r, vehicle):
+        vehicle_, params = base.to_params({k: v for k, v in r.items() if k != "preview"}, vehicle)
+        return vehicle_, PreviewParams(params, unit * r["preview"])
+
+    return Tunable(raw, free, to_params, base.groups + ("preview",))
+
+
 def make_tunable(spec: dict, params: Any, model: Model, free: tuple[str, ...]) -> Tunable:
     """The :class:`Tunable` for a validated ``controllers[i]`` entry and its seed params."""
+    if has_preview(spec):
+        base = make_tunable({**spec, "preview": None}, params.base, model, free)
+        return preview_tunable(base, params.gains, spec["preview"]["step"], free)
     kind = spec["type"]
     if kind == "passive":
         return passive_tunable(free)
@@ -237,4 +274,13 @@ def split(raw: dict, free: tuple[str, ...]) -> tuple[dict, dict]:
     }
 
 
-__all__ = ["FAMILY_GROUPS", "Tunable", "make_tunable", "split"]
+__all__ = [
+    "FAMILY_GROUPS",
+    "PREVIEW_GAIN_DENSITY",
+    "Tunable",
+    "family_groups",
+    "has_preview",
+    "make_tunable",
+    "preview_tunable",
+    "split",
+]

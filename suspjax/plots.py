@@ -49,18 +49,20 @@ def time_response_figure(title: str, time, outputs_by_controller: dict, corner_n
             ax.grid(alpha=0.3)
         axes[0, j].set_title(f"{corner} corner" if corner else "quarter car", fontsize=10)
     if has_roll:
+        # The last row holds the body attitude, one signal per column (the last repeats).
+        attitude = [("roll", "roll angle φ [rad]"), ("roll_rate", "roll rate φ̇ [rad/s]")]
+        if "pitch" in first:
+            attitude += [
+                ("pitch", "pitch angle θ [rad] (+ nose up)"),
+                ("pitch_rate", "pitch rate θ̇ [rad/s]"),
+            ]
         for j in range(n_cols):
             ax = axes[-1, j]
-            if j == 0:
-                for name, out in outputs_by_controller.items():
-                    ax.plot(time, np.asarray(out["roll"]), label=name, lw=1.1)
-                ax.set_ylabel("roll angle φ [rad]", fontsize=8)
-                ax.grid(alpha=0.3)
-            else:
-                for name, out in outputs_by_controller.items():
-                    ax.plot(time, np.asarray(out["roll_rate"]), label=name, lw=1.1)
-                ax.set_ylabel("roll rate φ̇ [rad/s]", fontsize=8)
-                ax.grid(alpha=0.3)
+            key, label = attitude[min(j, len(attitude) - 1)]
+            for name, out in outputs_by_controller.items():
+                ax.plot(time, np.asarray(out[key]), label=name, lw=1.1)
+            ax.set_ylabel(label, fontsize=8)
+            ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(fontsize=7, loc="best")

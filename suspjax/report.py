@@ -10,6 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from suspjax import plots
+from suspjax.controllers.preview import base_params
 
 #: Metrics shown in the report's tables (base names; per-corner ones are averaged).
 REPORT_METRICS = (
@@ -74,6 +75,9 @@ def _fuzzy_figures(out, controllers, tuned_info, save_figure) -> list[str]:
         if info["family"] != "fuzzy":
             continue
         seed, tuned = by_name[info["seed"]], by_name[name]
+        # A preview-wrapped FLC: its fuzzy part (the preview gains are in params.json).
+        seed = seed._replace(params=base_params(seed.params))
+        tuned = tuned._replace(params=base_params(tuned.params))
         inputs = list(seed.spec["inputs"])
         fig = plots.membership_figure(
             seed.params, tuned.params, inputs, f"Membership functions of {name}"
@@ -120,14 +124,23 @@ def _export(out, controllers, tuned_info) -> list[str]:
         return ["No fuzzy controller is configured, so nothing was exported."]
     built = by_name[chosen]
     names = tuple(built.spec["inputs"])
-    write_fis(out / "controller.fis", built.params, name=chosen, input_names=names)
-    write_fcl(out / "controller.fcl", built.params, name=chosen, input_names=names)
+    fuzzy_params = base_params(built.params)
+    write_fis(out / "controller.fis", fuzzy_params, name=chosen, input_names=names)
+    write_fcl(out / "controller.fcl", fuzzy_params, name=chosen, input_names=names)
     return [
         f"`controller.fis` (MATLAB) and `controller.fcl` (IEC 61131-7, fuzzylite dialect) hold "
         f"**{chosen}**. Their output is the thesis-convention force G·y (N, positive pushes the "
         "body *down*); suspjax applies u = −G·y. Input scaling and gain are folded into the "
         "membership functions and output constants, so the files compute the same function.",
-    ]
+    ] + (
+        []
+        if fuzzy_params is built.params
+        else [
+            "",
+            f"**{chosen}** also has a road-preview term (gains in `params.json`); the files "
+            "hold its fuzzy part only.",
+        ]
+    )
 
 
 def write_report(
@@ -143,8 +156,13 @@ def write_report(
     cost,
     tune_time: float,
     save_figure,
+    extra_sections: list[str] | tuple[str, ...] = (),
 ) -> Report:
-    """Write figures and ``report.md`` into ``out``; return its path and a console summary."""
+    """Write figures and ``report.md`` into ``out``; return its path and a console summary.
+
+    ``extra_sections`` (Markdown lines) go before the exported controller, e.g. the
+    held-out vehicles of :mod:`suspjax.robust`.
+    """
     del vehicle
     corners = model.corner_names
     metrics = evaluation.metrics
@@ -215,6 +233,7 @@ def write_report(
     fuzzy_lines = _fuzzy_figures(out, controllers, tuned_info, save_figure)
     if fuzzy_lines:
         lines += ["## Inside the tuned fuzzy controller", "", *fuzzy_lines, ""]
+    lines += list(extra_sections)
     lines += ["## Exported controller", "", *_export(out, controllers, tuned_info), ""]
 
     summary_lines = [f"held-out cost on {target}:"]

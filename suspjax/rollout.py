@@ -16,8 +16,9 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from suspjax.controllers.base import Controller
+from suspjax.controllers.base import PREVIEW_KEY, Controller, PreviewSpec
 from suspjax.models.base import Model
 
 #: A state entry beyond this magnitude (m, rad, m/s, rad/s, N) counts as divergence.
@@ -54,6 +55,35 @@ def rk4_step(derivative, state, dt, road_start, road_mid, road_end):
     return state + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
+def preview_stride(spec: PreviewSpec, dt: float) -> int:
+    """Road samples (every ``dt / 2``) between two preview points; refuses a bad spec."""
+    n_points, step = spec
+    if int(n_points) != n_points or n_points < 1:
+        raise ValueError(f"preview n_points must be an integer >= 1, got {n_points!r}")
+    stride = 2.0 * float(step) / float(dt)
+    if not stride >= 1.0 - 1e-9 or abs(stride - round(stride)) > 1e-6 * stride:
+        raise ValueError(
+            f"preview step {step!r} s must be a positive multiple of dt / 2 = {dt / 2:g} s "
+            "(the road is sampled every dt / 2)"
+        )
+    return int(round(stride))
+
+
+def preview_windows(road: jnp.ndarray, spec: PreviewSpec, dt: float) -> jnp.ndarray:
+    """The look-ahead window of every step: shape ``(n_steps, n_corners, n_points)``, m.
+
+    Entry ``[k, i, j - 1]`` is ``road(t_k + j·step) − road(t_k)`` at corner ``i`` (the road
+    index ``2k + j·stride``, clipped to the last sample: past the end the road stays put).
+    """
+    stride = preview_stride(spec, dt)
+    n_samples = road.shape[0]
+    n_steps = (n_samples - 1) // 2
+    now = 2 * np.arange(n_steps)
+    ahead = np.minimum(now[:, None] + stride * np.arange(1, int(spec.n_points) + 1), n_samples - 1)
+    window = road[ahead] - road[now][:, None, :]  # (n_steps, n_points, n_corners)
+    return jnp.swapaxes(window, 1, 2)
+
+
 def _healthy(state):
     return jnp.all(jnp.isfinite(state)) & jnp.all(jnp.abs(state) < DIVERGENCE_THRESHOLD)
 
@@ -82,6 +112,9 @@ def simulate(
         checkpoint: rematerialise each step in reverse mode (``jax.checkpoint``), which
             trades a little compute for far less memory when differentiating long runs.
 
+    A controller with a ``preview`` spec also sees ``observation["road_preview"]``
+    (:func:`preview_windows`); for every other controller the loop is unchanged.
+
     Returns:
         A :class:`SimResult`.
     """
@@ -96,11 +129,17 @@ def simulate(
     force0 = jnp.zeros((model.n_corners,), dtype)
     ctrl_state0 = controller.init(controller_params)
     road_start, road_mid, road_end = road[0:-1:2], road[1::2], road[2::2]
+    preview = getattr(controller, "preview", None)
+    xs = (road_start, road_mid, road_end)
+    if preview is not None:
+        xs = xs + (preview_windows(road, preview, dt),)
 
     def step(carry, road_k):
         state, ctrl_state, held_force = carry
-        r0, r_half, r1 = road_k
+        r0, r_half, r1 = road_k[:3]
         observation = model.observe(vehicle, state, r0, held_force)
+        if preview is not None:
+            observation = {**observation, PREVIEW_KEY: road_k[3]}
         command, ctrl_state = controller.apply(controller_params, observation, ctrl_state)
         command = jnp.asarray(command, dtype)
         out = model.outputs(vehicle, state, command, r0)
@@ -113,9 +152,7 @@ def simulate(
 
     if checkpoint:
         step = jax.checkpoint(step)
-    (final_state, _, _), (outputs, healthy) = jax.lax.scan(
-        step, (state0, ctrl_state0, force0), (road_start, road_mid, road_end)
-    )
+    (final_state, _, _), (outputs, healthy) = jax.lax.scan(step, (state0, ctrl_state0, force0), xs)
     healthy = jnp.append(healthy, _healthy(final_state))
     divergence_step = jnp.argmin(healthy)  # first False; 0 if all True ...
     diverged = ~jnp.all(healthy)

@@ -7,7 +7,8 @@ controller), prints a table, and writes into DIR:
   scenario's roads; see ``docs/METRICS.md``); a diverged run is recorded as
   ``{"diverged": true, "divergence_time": t}`` and reported on stderr;
 * ``<scenario>.png`` — one time-response figure per scenario, controllers overlaid;
-* ``config.json`` — the validated config with every default filled in.
+* ``config.json`` — the validated config with every default filled in;
+* ``run.json`` — package versions, platform, seeds and the config (:mod:`suspjax.provenance`).
 """
 
 from __future__ import annotations
@@ -16,11 +17,21 @@ import argparse
 import sys
 from pathlib import Path
 
-from suspjax._cli import EXIT_DIVERGED, enable_dtype, run_main
+from suspjax._cli import EXIT_DIVERGED, enable_dtype, prepare_out_dir, run_main
 from suspjax.config import load_config, read_yaml
 from suspjax.io import save_figure, write_json
+from suspjax.provenance import run_record
 
 TABLE_COLUMNS = {
+    "full_car": (
+        "rms_body_acc_wk_front_left",
+        "rms_body_acc_wk_rear_left",
+        "max_susp_travel_front_left",
+        "rms_pitch",
+        "rms_roll",
+        "peak_force_front_left",
+        "settling_time_front_left",
+    ),
     "front_axle": (
         "rms_body_acc_wk_left",
         "peak_body_acc_left",
@@ -57,24 +68,15 @@ def main(argv=None) -> int:
         cfg = load_config(data)
         enable_dtype(cfg["simulation"]["dtype"])
         # Imports that touch JAX arrays come after the dtype switch.
-        from suspjax.build import build_all
-        from suspjax.evaluate import evaluate, metrics_table
+        from suspjax.evaluate import evaluate_config, metrics_table
         from suspjax.plots import time_response_figure
 
-        out = Path(args.out) if args.out else Path("out") / Path(args.config).stem
-        model, vehicle, scenarios, controllers = build_all(cfg)
-        sim = cfg["simulation"]
-        result = evaluate(
-            model,
-            vehicle,
-            controllers,
-            scenarios,
-            sim["dt"],
-            travel_limit=sim["travel_limit"],
-            skip=sim["metrics_skip"],
-        )
+        out = prepare_out_dir(args.out if args.out else Path("out") / Path(args.config).stem)
+        built = evaluate_config(cfg)
+        model, result = built.model, built.evaluation
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / "config.json", cfg)
+        write_json(out / "run.json", run_record(cfg, "suspjax.simulate"))
         write_json(out / "metrics.json", result.metrics)
         if cfg["figures"]:
             for scenario, by_controller in result.samples.items():

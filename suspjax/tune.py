@@ -9,7 +9,8 @@
    as ``simulate`` plus the cost itself.
 4. Writes into DIR: ``metrics.json``, ``params.json``, ``history.csv``, figures
    (``*.png``), ``report.md``, ``controller.fis`` and ``controller.fcl`` (the tuned fuzzy
-   controller), ``config.json`` and ``checkpoints/`` (for ``--resume``).
+   controller), ``config.json``, ``run.json`` (package versions, platform, seeds and the
+   config: :mod:`suspjax.provenance`) and ``checkpoints/`` (for ``--resume``).
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ import sys
 import time
 from pathlib import Path
 
-from suspjax._cli import EXIT_DIVERGED, enable_dtype, run_main
+from suspjax._cli import EXIT_DIVERGED, enable_dtype, prepare_out_dir, run_main
 from suspjax.config import load_config, read_yaml
 from suspjax.io import save_figure, write_atomic, write_json
+from suspjax.provenance import run_record
 
 
 def parse_args(argv=None):
@@ -61,74 +63,26 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     import jax
     import jax.numpy as jnp
 
-    from suspjax import roads as road_lib
+    from suspjax import robust as robust_lib
     from suspjax.build import BuiltController, build_all
-    from suspjax.controllers.passive import passive
-    from suspjax.cost import CostSpec, CostWeights, references_from
     from suspjax.evaluate import evaluate
-    from suspjax.parameterise import FAMILY_GROUPS, make_tunable
+    from suspjax.parameterise import family_groups, make_tunable
     from suspjax.report import write_report
-    from suspjax.rollout import simulate_batch
-    from suspjax.tuning import OptimiserSpec, make_loss, tune
+    from suspjax.tune_setup import make_tuning_loss, tuning_setup
+    from suspjax.tuning import tune
 
     started = time.perf_counter()
     model, vehicle, scenarios, controllers = build_all(cfg)
+    # What the run is, first: a run stopped at any point has recorded how to repeat it.
+    write_json(out / "config.json", cfg)
+    write_json(out / "run.json", run_record(cfg, "suspjax.tune"))
     sim, tcfg = cfg["simulation"], cfg["tuning"]
-    dt = sim["dt"]
-    dtype = jnp.float64 if sim["dtype"] == "float64" else jnp.float32
     train = tcfg["train_roads"]
-    t_train = road_lib.time_grid(train["duration"], dt, dtype=dtype)
-    road_kw = dict(
-        road_class=train["road_class"],
-        speed=train["speed"],
-        n_wheels=model.n_corners,
-        tracks=train["tracks"],
-        fade_in=train["fade_in"],
-    )
-    if train["tracks"] == "correlated":
-        road_kw["correlation"] = train["correlation"]
-
-    def sample_roads(key):
-        return road_lib.iso8608_batch(key, t_train, train["batch"], **road_kw).astype(dtype)
-
-    key = jax.random.PRNGKey(tcfg["seed"])
-    # References: the seed passive suspension on a reference batch the tuner never trains on.
-    ref_roads = road_lib.iso8608_batch(
-        jax.random.fold_in(key, 2**30), t_train, max(train["batch"], 8), **road_kw
-    ).astype(dtype)
-    passive_run = jax.jit(lambda v, r: simulate_batch(model, v, passive(), (), r, dt))
-    c = tcfg["cost"]
-    refs = references_from(
-        passive_run(vehicle, ref_roads).outputs,
-        model.static_tire_load(vehicle),
-        dt,
-        skip=c["skip"],
-        force_scale=c["force_scale"],
-    )
-    cost = CostSpec(
-        weights=CostWeights(
-            c["ride"],
-            c["handling"],
-            c["travel"],
-            c["effort"],
-            c["travel_penalty"],
-            c["force_penalty"],
-        ),
-        references=refs,
-        travel_limit=c["travel_limit"],
-        force_limit=c["force_limit"],
-        skip=c["skip"],
-    )
-    o = tcfg["optimiser"]
-    opt = OptimiserSpec(
-        o["name"],
-        o["learning_rate"],
-        o["schedule"],
-        o["clip_norm"],
-        o["steps"],
-        o["patience"],
-        o["min_delta"],
-    )
+    # Training roads, cost (normalised by the seed passive suspension) and optimiser, shared
+    # with benchmarks/tuning.py (suspjax.tune_setup).
+    setup = tuning_setup(cfg, model, vehicle)
+    dt, dtype, key = setup.dt, setup.dtype, setup.key
+    sample_roads, cost, opt = setup.sample_roads, setup.cost, setup.optimiser
 
     by_name = {b.name: b for b in controllers}
     histories, tuned, tuned_info = {}, [], {}
@@ -136,15 +90,23 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     for item in tcfg["tune"]:
         seed = by_name[item["controller"]]
         name = item["name"] or f"{seed.name}_tuned"
-        free = tuple(item["free"] or FAMILY_GROUPS[seed.spec["type"]])
+        free = tuple(item["free"] or family_groups(seed.spec))
         tunable = make_tunable(seed.spec, seed.params, model, free)
         raw0 = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), tunable.raw)
         tunable = tunable._replace(raw=raw0)
-        loss = make_loss(model, seed.controller, tunable, vehicle, dt, cost)
+        if item["robust"]:  # a fresh vehicle per training road (suspjax.robust)
+            dist = robust_lib.VehicleDistribution.from_config(tcfg["vehicle_distribution"])
+            loss = robust_lib.make_robust_loss(model, seed.controller, tunable, vehicle, dt, cost)
+            sampler = robust_lib.vehicle_sampler(sample_roads, dist, vehicle, train["batch"])
+        else:
+            # The batched core's loss where it has the model and controller (the same cost and
+            # gradient, faster: docs/PERFORMANCE.md), else the per-road one.
+            loss = make_tuning_loss(cfg, model, seed, tunable, vehicle, dt, cost, use_fast=True)
+            sampler = sample_roads
         result = tune(
             tunable,
             loss,
-            sample_roads,
+            sampler,
             opt,
             key=jax.random.fold_in(key, len(tuned)),
             vehicle=vehicle,
@@ -168,6 +130,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
             "free": list(free),
             "stopped": result.stopped,
             "steps": len(result.history),
+            "robust": item["robust"],
         }
     tune_time = time.perf_counter() - started
 
@@ -182,8 +145,12 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
         skip=sim["metrics_skip"],
         cost=cost,
     )
-    write_json(out / "config.json", cfg)
-    write_json(out / "metrics.json", evaluation.metrics)
+    # Held-out vehicles (tuning.vehicle_distribution.held_out > 0): one more entry per
+    # controller in metrics.json, "held_out_vehicles", and a report section.
+    metrics_json, extra_sections = robust_lib.held_out_section(
+        cfg, model, vehicle, everyone, scenarios, dt, cost, tuned_info, evaluation.metrics
+    )
+    write_json(out / "metrics.json", metrics_json)
     write_atomic(out / "history.csv", _history_csv(histories))
     write_json(out / "params.json", _params_json(everyone, tuned_info, vehicle))
     report = write_report(
@@ -198,6 +165,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
         cost=cost,
         tune_time=tune_time,
         save_figure=save_figure,
+        extra_sections=extra_sections,
     )
     print(report.summary)
     print(f"\nwrote {out}/ (report.md, metrics.json, params.json, history.csv, figures)")
@@ -242,8 +210,7 @@ def main(argv=None) -> int:
     def body() -> int:
         cfg = load_config(read_yaml(args.config))
         enable_dtype(cfg["simulation"]["dtype"])
-        out = Path(args.out) if args.out else Path("out") / Path(args.config).stem
-        out.mkdir(parents=True, exist_ok=True)
+        out = prepare_out_dir(args.out if args.out else Path("out") / Path(args.config).stem)
         return run(cfg, out, resume=args.resume)
 
     return run_main(body, args.debug)

@@ -222,19 +222,25 @@ def tune(
     stopped = "steps"
     t0 = time.perf_counter() - (history[-1]["wall_time"] if history else 0.0)
 
-    def save(step_done: int, done: str | None = None):
+    # The last finished step as ONE tuple, replaced by a single assignment: a Ctrl-C can
+    # land between any two statements, and the checkpoint it writes must not mix the
+    # parameters of step k with the history of step k - 1 (a resume would redo step k).
+    committed = (free_raw, opt_state, len(history), best, since_best, smoothed)
+
+    def save(done: str | None = None):
         if ckpt is None:
             return
+        raw_, opt_, n_done, best_, _, _ = committed
         payload = {
-            "free_raw": _to_numpy(free_raw),
-            "opt_state": _to_numpy(opt_state),
-            "history": history,
-            "step": step_done,
+            "free_raw": _to_numpy(raw_),
+            "opt_state": _to_numpy(opt_),
+            "history": history[:n_done],
+            "step": n_done,
             "stopped": done,
-            "best": best,
+            "best": best_,
         }
         write_atomic(ckpt, pickle.dumps(payload))
-        write_atomic(out_dir / f"{label}_history.csv", _history_csv(history))
+        write_atomic(out_dir / f"{label}_history.csv", _history_csv(history[:n_done]))
 
     first = optimiser_spec.steps if finished else start
     stopped = finished or stopped
@@ -243,48 +249,50 @@ def tune(
             if stop_after is not None and index - start >= stop_after:
                 stopped = "stop_after"
                 break
-            free_raw, opt_state, info = step_fn(free_raw, opt_state, key, index)
+            new_raw, new_state, info = step_fn(free_raw, opt_state, key, index)
             info = {k: float(v) for k, v in info.items()}
             cost = info["cost"]
             a = optimiser_spec.smoothing
-            smoothed = (
+            new_smoothed = (
                 cost
                 if smoothed is None or not np.isfinite(smoothed)
                 else (a * smoothed + (1 - a) * cost if np.isfinite(cost) else smoothed)
             )
-            if smoothed < best * (1 - optimiser_spec.min_delta):
-                best, since_best = smoothed, 0
+            if new_smoothed < best * (1 - optimiser_spec.min_delta):
+                new_best, new_since = new_smoothed, 0
             else:
-                since_best += 1
+                new_best, new_since = best, since_best + 1
             row = {
                 "step": index,
                 **info,
-                "smoothed_cost": smoothed,
+                "smoothed_cost": new_smoothed,
                 "wall_time": time.perf_counter() - t0,
-                "since_best": since_best,
+                "since_best": new_since,
             }
             if info["skipped"]:
                 print(
                     f"\n{label}: step {index}: non-finite gradient, update skipped", file=sys.stderr
                 )
             history.append(row)
+            committed = (new_raw, new_state, len(history), new_best, new_since, new_smoothed)
+            free_raw, opt_state, _, best, since_best, smoothed = committed
             progress.update(index, cost, best)
             if (index + 1) % checkpoint_every == 0:
-                save(index + 1)
+                save()
             if since_best >= optimiser_spec.patience:
                 stopped = "plateau"
-                save(index + 1, stopped)
+                save(stopped)
                 break
         else:
             if not finished:
-                save(optimiser_spec.steps, "steps")
+                save("steps")
     except KeyboardInterrupt:
-        save(len(history))
+        save()
         progress.close()
         raise
     progress.close()
     if stopped == "stop_after":
-        save(len(history))
+        save()
     raw = {**fixed, **free_raw}
     vehicle_out, params = tunable.to_params(raw, vehicle)
     return TuneResult(raw, vehicle_out, params, history, stopped)

@@ -22,7 +22,7 @@ from suspjax.fast.controllers import centre_average
 from suspjax.fast.trig import sincos
 from suspjax.fast.tuning import make_loss as fast_loss
 from suspjax.models import front_axle, quarter_car
-from suspjax.parameterise import fuzzy_tunable, passive_tunable
+from suspjax.parameterise import FAMILY_GROUPS, fuzzy_tunable, passive_tunable, skyhook_tunable
 from suspjax.tuning import make_loss
 
 DT = 1e-3
@@ -118,7 +118,7 @@ def test_front_axle_thesis_flc_metrics_cost_and_trajectories():
         front_axle(),
         fast.front_axle(),
         fuzzy.fuzzy_controller(),
-        fast.fuzzy_controller(),
+        fast.fuzzy_controller(stack_corners=False),  # one inference per corner
         road_batch,
         outputs,
         SPEC,
@@ -186,8 +186,9 @@ def test_quarter_car_skyhook_and_divergence():
 
 
 def test_tuning_gradient_matches_per_road():
-    """The gradient of the batched tuning loss (hand-written fuzzy backward) equals the
-    per-road tuner's, for every FLC group, at a point away from the seed."""
+    """The gradient of the batched tuning loss (hand-written fuzzy backward, corners stacked,
+    cotangent fences) equals the per-road tuner's, for every FLC group, at a point away from
+    the seed, and a float64 central difference along a random direction."""
     model, vehicle = front_axle(), front_axle().default_params()
     road_batch = _roads(2, duration=0.3)[1:3]
     groups = ("centres", "widths", "rule_outputs", "output_gain", "input_scaling")
@@ -208,6 +209,23 @@ def test_tuning_gradient_matches_per_road():
         jax.tree_util.tree_leaves(g_new), jax.tree_util.tree_leaves(g_ref), strict=True
     ):
         np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-9 * float(np.max(np.abs(b))))
+    direction = jax.tree_util.tree_unflatten(
+        treedef, [jax.random.normal(k, x.shape) for x, k in zip(leaves, keys[::-1], strict=True)]
+    )
+    value = jax.jit(lambda p: new_loss(p, road_batch)[0])
+    h = 1e-6
+
+    def moved(sign):
+        return jax.tree_util.tree_map(lambda x, d: x + sign * h * d, point, direction)
+
+    central = (float(value(moved(1.0))) - float(value(moved(-1.0)))) / (2 * h)
+    along = sum(
+        float(jnp.vdot(g, d))
+        for g, d in zip(
+            jax.tree_util.tree_leaves(g_new), jax.tree_util.tree_leaves(direction), strict=True
+        )
+    )
+    np.testing.assert_allclose(along, central, rtol=1e-5)
 
 
 def test_hand_written_fuzzy_backward_equals_autodiff():
@@ -236,7 +254,8 @@ def test_hand_written_fuzzy_backward_equals_autodiff():
 
 def test_vehicle_gradient_with_chunk_checkpoints():
     """Passive spring/damper rates are differentiable too, with the leanest reverse mode
-    (chunk boundaries, then per step; a chunk length that leaves a remainder)."""
+    (chunk boundaries, then per step; a chunk length that leaves a remainder) and the
+    cotangent fences."""
     model, vehicle = quarter_car(), quarter_car().default_params()
     road_batch = _roads(1, duration=0.25)
     tunable = passive_tunable(("spring_stiffness", "damping"))
@@ -246,11 +265,36 @@ def test_vehicle_gradient_with_chunk_checkpoints():
     want = jax.jit(jax.grad(lambda p: ref_loss(p, road_batch)[0]))(point)
 
     loss = fast_loss(
-        fast.quarter_car(), fast.passive(), tunable, vehicle, DT, spec, checkpoint="both", chunk=60
+        fast.quarter_car(),
+        fast.passive(),
+        tunable,
+        vehicle,
+        DT,
+        spec,
+        checkpoint="both",
+        chunk=60,
+        grad_fence=True,
     )
     got = jax.jit(jax.grad(lambda q: loss(q, road_batch)[0]))(point)
     for name in point:
         np.testing.assert_allclose(got[name], want[name], rtol=1e-9, err_msg=name)
+
+
+def test_skyhook_and_passive_rates_gradient_on_the_front_axle():
+    """The tuning gradient of skyhook's gain and the passive rates (the groups
+    ``python -m suspjax.tune`` tunes on the batched core) equals the per-road tuner's."""
+    model, vehicle = front_axle(), front_axle().default_params()
+    road_batch = _roads(2, duration=0.25)[1:3]
+    tunable = skyhook_tunable(SkyhookParams(jnp.asarray(2500.0)), FAMILY_GROUPS["skyhook"])
+    point = {"sky_damping": jnp.asarray(0.3), "spring_stiffness": 0.1, "damping": -0.2}
+    point = {k: jnp.asarray(v) for k, v in point.items()}
+    spec = SPEC._replace(skip=SKIP)
+    ref_loss = make_loss(model, skyhook(), tunable, vehicle, DT, spec)
+    new_loss = fast_loss(fast.front_axle(), fast.skyhook(), tunable, vehicle, DT, spec)
+    want = jax.jit(jax.grad(lambda p: ref_loss(p, road_batch)[0]))(point)
+    got = jax.jit(jax.grad(lambda p: new_loss(p, road_batch)[0]))(point)
+    for name in point:
+        np.testing.assert_allclose(got[name], want[name], rtol=1e-8, err_msg=name)
 
 
 def test_blocks_batch_params_and_chunks_agree():

@@ -10,12 +10,10 @@ killed tune resumed with ``--resume``.
 from __future__ import annotations
 
 import csv
-import importlib
 import json
 import math
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -27,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
+from _fuzzy_tools import fuzzylab_eval, fuzzylab_patched, fuzzylite_eval, fuzzylite_exe
 
 from suspjax.build import RK4_STABILITY_LIMIT, BuiltController, build_scenario
 from suspjax.controllers import FuzzyParams, SkyhookParams, fuzzy_inference, passive, skyhook
@@ -103,8 +102,10 @@ class Job:
         self._stdout = self.stdout_path.open("w")
         self._stderr = self.stderr_path.open("w")
         cmd = [sys.executable, "-m", module, str(config), "--out", str(out), *extra]
+        self.started = time.monotonic()
         self.proc = subprocess.Popen(cmd, stdout=self._stdout, stderr=self._stderr, env=env)
         self.rc: int | None = None
+        self.wall = math.nan
 
     def wait(self) -> Job:
         if self.rc is None:
@@ -113,6 +114,7 @@ class Job:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.rc = self.proc.wait()
+            self.wall = time.monotonic() - self.started
             self._stdout.close()
             self._stderr.close()
         return self
@@ -178,15 +180,19 @@ def runs(tmp_path_factory):
                 start("tune", "suspjax.tune", config, base / "tune")
         elif "resumed" not in jobs and jobs["tune"].proc.poll() is not None:
             start("resumed", "suspjax.tune", config, base / "resumed", "--resume")
+            # The same config and seed again, from scratch: determinism.
+            start("again", "suspjax.tune", config, base / "again")
         if "divergent" not in jobs and jobs["simulate"].proc.poll() is not None:
             # (Nothing to share with the others: no cache, no stray cache warnings.)
             start("divergent", "suspjax.simulate", divergent, base / "divergent", cache=False)
             start("too_large", "suspjax.simulate", too_large, base / "too_large", cache=False)
-        if len(jobs) == 6 and all(j.proc.poll() is not None for j in jobs.values()):
+        if len(jobs) == 7 and all(j.proc.poll() is not None for j in jobs.values()):
             break
         time.sleep(0.02)
     for job in jobs.values():
         job.wait()
+    jobs["config"] = config
+    jobs["env"] = env
     return jobs
 
 
@@ -334,35 +340,14 @@ def _tuned_fuzzy(entry: dict) -> FuzzyParams:
 
 
 def _fuzzylite(path: Path, fmt: str, x: np.ndarray, tmp_path: Path) -> np.ndarray:
-    """The fuzzylite command-line tool's outputs at ``x`` (invocation of tests/test_export.py)."""
-    exe = shutil.which("fuzzylite")
-    if exe is None:
-        pytest.skip("the fuzzylite command-line tool is not on PATH (apt-get install fuzzylite)")
-    data = tmp_path / "inputs.fld"
-    data.write_text("\n".join(" ".join(repr(float(v)) for v in row) for row in x) + "\n")
-    cmd = [exe, "-i", str(path), "-if", fmt, "-of", "fld", "-d", str(data)]
-    cmd += ["-decimals", "17", "-dheader", "false", "-dinputs", "false"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
-    lines = [line for line in proc.stdout.splitlines() if line.strip()]
-    assert proc.returncode == 0 and len(lines) == len(x), proc.stdout + proc.stderr
-    return np.array([float(v) for v in lines])
+    """The fuzzylite command-line tool's outputs at ``x`` (tests/_fuzzy_tools.py)."""
+    return fuzzylite_eval(fuzzylite_exe(), path, fmt, x, tmp_path)
 
 
 def _fuzzylab(path: Path, x: np.ndarray) -> np.ndarray:
-    """fuzzylab's readfis + evalfis, its evalmf made to return scalars under numpy >= 2 (the
-    shim of tests/test_export.py)."""
-    lab = pytest.importorskip("fuzzylab", reason="fuzzylab (pip install fuzzylab) not installed")
-    module = importlib.import_module("fuzzylab.evalfis")
-    original = module.evalmf
-
-    def evalmf_scalar(mf, value):
-        out = np.asarray(original(mf, value), dtype=float)
-        return float(out.reshape(-1)[0]) if out.size == 1 else out
-
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(module, "evalmf", evalmf_scalar)
-        fis = lab.readfis(str(path))
-        return np.array([float(np.ravel(lab.evalfis(fis, row))[0]) for row in x])
+    """fuzzylab's readfis + evalfis under numpy >= 2 (tests/_fuzzy_tools.py)."""
+    with fuzzylab_patched() as lab:
+        return fuzzylab_eval(lab, path, x)[1]
 
 
 #: Of full scale. fuzzylite drops rules firing below 1e-6 (tests/test_export.py); fuzzylab is
@@ -420,6 +405,86 @@ def test_killed_run_resumes_to_the_uninterrupted_result(runs):
     assert metrics_got == metrics_want
 
 
+#: Kills of the chain below: the signal, and when, as a fraction of an uninterrupted run's
+#: wall time (drawn once from a seeded generator: random points, the same in every run).
+KILLS = tuple(
+    zip(
+        (signal.SIGKILL, signal.SIGINT, signal.SIGKILL),
+        np.random.default_rng(20261212).uniform(0.25, 0.9, 3),
+        strict=True,
+    )
+)
+
+
+@pytest.fixture(scope="module")
+def chain(runs, tmp_path_factory):
+    """One tune killed at several random moments (SIGKILL and SIGINT), each time resumed
+    with ``--resume`` into the same folder, the last resume left to finish."""
+    base = tmp_path_factory.mktemp("chain")
+    out = base / "out"
+    wall = max(runs["again"].wall, 1.0)
+    jobs = []
+    for i, (sig, fraction) in enumerate(KILLS):
+        extra = ("--resume",) if i else ()
+        job = Job(base, f"kill{i}", "suspjax.tune", runs["config"], out, *extra, env=runs["env"])
+        time.sleep(fraction * wall)
+        job.signal, job.landed = sig, sorted(p.name for p in (out / "checkpoints").glob("*.ckpt"))
+        job.proc.send_signal(sig)
+        jobs.append(job.wait())
+    jobs.append(
+        Job(base, "last", "suspjax.tune", runs["config"], out, "--resume", env=runs["env"]).wait()
+    )
+    return jobs
+
+
+def _history_rows(out: Path) -> list[dict]:
+    with (out / "history.csv").open() as handle:
+        return [{k: v for k, v in r.items() if k != "wall_time"} for r in csv.DictReader(handle)]
+
+
+def test_killed_at_random_points_and_resumed_ends_where_an_uninterrupted_run_does(runs, chain):
+    whole = runs["tune"]
+    landed = [(job.signal.name, job.rc, job.landed) for job in chain[:-1]]
+    for job in chain[:-1]:
+        # Killed (SIGKILL) or stopped cleanly (SIGINT: exit 130 after saving a checkpoint;
+        # -SIGINT while Python was still starting up), unless the run had already finished.
+        assert job.rc in (-signal.SIGKILL, 130, -signal.SIGINT, 0), job.describe()
+        if job.rc == 130:
+            assert "interrupted" in job.stderr, job.describe()
+    last = chain[-1]
+    assert last.rc == 0, (landed, last.describe())
+    out = last.out
+    got = json.loads((out / "params.json").read_text())
+    want = json.loads((whole.out / "params.json").read_text())
+    assert got == want, landed
+    assert _history_rows(out) == _history_rows(whole.out), landed
+    assert (out / "metrics.json").read_bytes() == (whole.out / "metrics.json").read_bytes()
+    # Nothing torn or left over: every JSON output parses, no temporary files remain.
+    for path in out.rglob("*.json"):
+        json.loads(path.read_text())
+    assert not [p for p in out.rglob("*.tmp")], sorted(out.rglob("*"))
+
+
+def test_same_config_and_seed_give_the_same_results(runs):
+    """Two runs from scratch of one config on one machine: identical numbers and records."""
+    first, again = runs["tune"], runs["again"]
+    assert first.rc == again.rc == 0, again.describe()
+    for name in ("metrics.json", "params.json", "config.json", "controller.fis"):
+        assert (first.out / name).read_bytes() == (again.out / name).read_bytes(), name
+    assert _history_rows(first.out) == _history_rows(again.out)
+    record = json.loads((again.out / "run.json").read_text())
+    other = json.loads((first.out / "run.json").read_text())
+    assert record["argv"] == [str(runs["config"]), "--out", str(again.out)]
+    assert {**record, "argv": None} == {**other, "argv": None}  # no clock, no host name
+    assert record["seeds"] == {"tuning": 0, "scenario:iso": 101}
+    assert record["config"] == json.loads((again.out / "config.json").read_text())
+    from importlib import metadata
+
+    for package in ("jax", "jaxlib", "optax", "numpy"):
+        assert record["versions"][package] == metadata.version(package)
+    assert record["command"] == "suspjax.tune" and record["jax_backend"] == jax.default_backend()
+
+
 # ----------------------------------------------------------------------------- divergence
 
 
@@ -475,6 +540,19 @@ def test_evaluate_reports_divergence_with_its_time():
     assert "skyhook" not in result.samples["bump"] and "passive" in result.samples["bump"]
     assert "diverged" in div.message() and f"{div.time:.4f}" in div.message()
     assert all(np.isfinite(div.body_displacement))
+    # The state just before: every state-like signal, finite, named with its unit.
+    assert set(div.last_sample) == {
+        "body_displacement",
+        "body_velocity",
+        "wheel_displacement",
+        "susp_deflection",
+        "force",
+    }
+    assert all(np.isfinite(v).all() for v in div.last_sample.values())
+    for name in ("body_velocity", "wheel_displacement", "force"):
+        assert name in div.message()
+    last = int(run.divergence_step[0]) - 1
+    np.testing.assert_allclose(div.last_sample["force"], np.asarray(run.outputs["force"][0, last]))
 
 
 def test_too_large_time_step_is_refused_up_front(runs):

@@ -19,14 +19,12 @@ Full scale is ``max |G · y_r|``.
 
 from __future__ import annotations
 
-import importlib
 import re
-import shutil
-import subprocess
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _fuzzy_tools import fuzzylab_eval, fuzzylab_patched, fuzzylite_eval, fuzzylite_exe
 
 from suspjax.controllers.fuzzy import (
     FAR_INPUT_WIDTHS,
@@ -366,36 +364,16 @@ def test_zero_scaling_and_non_finite_refused():
 
 @pytest.fixture(scope="module")
 def fuzzylab():
-    """fuzzylab, its evalfis made to run under numpy >= 2.
-
-    fuzzylab 0.13's ``gaussmf`` returns a 1-element array, which ``evalfis`` stores into an
-    array element; numpy 2 refuses ("setting an array element with a sequence"). The shim
-    makes its ``evalmf`` return the scalar; parsing and inference stay fuzzylab's own.
-    """
-    lab = pytest.importorskip("fuzzylab", reason="fuzzylab (pip install fuzzylab) not installed")
-    module = importlib.import_module("fuzzylab.evalfis")
-    original = module.evalmf
-
-    def evalmf_scalar(mf, x):
-        value = np.asarray(original(mf, x), dtype=float)
-        return float(value.reshape(-1)[0]) if value.size == 1 else value
-
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(module, "evalmf", evalmf_scalar)
+    """fuzzylab, its evalfis made to run under numpy >= 2 (tests/_fuzzy_tools.py)."""
+    with fuzzylab_patched() as lab:
         yield lab
-
-
-def _fuzzylab_eval(fuzzylab, path, x):
-    fis = fuzzylab.readfis(str(path))
-    out = np.array([float(np.ravel(fuzzylab.evalfis(fis, row))[0]) for row in x])
-    return fis, out
 
 
 def test_fuzzylab_matches_inside(system, fuzzylab, tmp_path):
     name, params = system
     path = write_fis(tmp_path / f"{name}.fis", params)
     x = _points(params)
-    fis, got = _fuzzylab_eval(fuzzylab, path, x)
+    fis, got = fuzzylab_eval(fuzzylab, path, x)
     assert fis.Type == "sugeno" and len(fis.Rules) == int(np.prod(params.n_sets))
     want = _suspjax(params, x)
     err = np.max(np.abs(got - want)) / _full_scale(params)
@@ -409,12 +387,12 @@ def test_fuzzylab_outside_clipped_to_range_is_saturated(system, fuzzylab, tmp_pa
     path = write_fis(tmp_path / f"{name}.fis", params)
     x = _points(params, outside=0.6)
     assert len(x) > 50
-    fis, raw = _fuzzylab_eval(fuzzylab, path, x)
+    fis, raw = fuzzylab_eval(fuzzylab, path, x)
     scale = _full_scale(params)
     assert np.max(np.abs(raw - _suspjax(params, x, saturate=False))) / scale < RTOL
     lo = np.array([v.Range[0] for v in fis.Inputs])
     hi = np.array([v.Range[1] for v in fis.Inputs])
-    _, clipped = _fuzzylab_eval(fuzzylab, path, np.clip(x, lo, hi))
+    _, clipped = fuzzylab_eval(fuzzylab, path, np.clip(x, lo, hi))
     assert np.max(np.abs(clipped - _suspjax(params, x))) / scale < RTOL
 
 
@@ -423,21 +401,7 @@ def test_fuzzylab_outside_clipped_to_range_is_saturated(system, fuzzylab, tmp_pa
 
 @pytest.fixture(scope="module")
 def fuzzylite():
-    exe = shutil.which("fuzzylite")
-    if exe is None:
-        pytest.skip("the fuzzylite command-line tool is not installed (apt-get install fuzzylite)")
-    return exe
-
-
-def _fuzzylite_eval(exe, path, fmt, x, tmp_path):
-    data = tmp_path / "inputs.fld"
-    data.write_text("\n".join(" ".join(repr(float(v)) for v in row) for row in x) + "\n")
-    cmd = [exe, "-i", str(path), "-if", fmt, "-of", "fld", "-d", str(data)]
-    cmd += ["-decimals", "17", "-dheader", "false", "-dinputs", "false"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
-    lines = [line for line in proc.stdout.splitlines() if line.strip()]
-    assert proc.returncode == 0 and len(lines) == len(x), proc.stdout + proc.stderr
-    return np.array([float(v) for v in lines])
+    return fuzzylite_exe()
 
 
 @pytest.mark.parametrize("fmt", ["fis", "fcl"])
@@ -446,7 +410,7 @@ def test_fuzzylite_matches_inside(system, fuzzylite, fmt, tmp_path):
     writer = write_fis if fmt == "fis" else write_fcl
     path = writer(tmp_path / f"{name}.{fmt}", params)
     x = _points(params)
-    got = _fuzzylite_eval(fuzzylite, path, fmt, x, tmp_path)
+    got = fuzzylite_eval(fuzzylite, path, fmt, x, tmp_path)
     scale = _full_scale(params)
     exact = _thresholded_reference(params, x)
     assert np.max(np.abs(got - exact)) / scale < RTOL
@@ -460,7 +424,7 @@ def test_fuzzylite_does_not_clip_inputs(fuzzylite, fmt, tmp_path):
     writer = write_fis if fmt == "fis" else write_fcl
     path = writer(tmp_path / f"c.{fmt}", params)
     x = _points(params, outside=0.3)
-    got = _fuzzylite_eval(fuzzylite, path, fmt, x, tmp_path)
+    got = fuzzylite_eval(fuzzylite, path, fmt, x, tmp_path)
     scale = _full_scale(params)
     with np.errstate(invalid="ignore"):
         exact = _thresholded_reference(params, x)

@@ -47,8 +47,32 @@ Params = Any
 State = Any
 
 
+class PreviewSpec(NamedTuple):
+    """A look-ahead window of the road (see :mod:`suspjax.controllers.preview`).
+
+    Attributes:
+        n_points: number of look-ahead samples ``j = 1 … n_points`` (>= 1).
+        step: time between them, s; a positive multiple of ``dt / 2``. The window reaches
+            ``n_points * step`` s ahead (the preview horizon).
+    """
+
+    n_points: int
+    step: float
+
+
+#: Observation key of the road preview, offered only to controllers with a ``preview``:
+#: shape ``(n_corners, n_points)``, the road height ``z_r(t + j·step) − z_r(t)`` under each
+#: wheel, m (relative to the road under the wheel now; past the road's end, its last sample).
+PREVIEW_KEY = "road_preview"
+
+
 class Controller(NamedTuple):
-    """An ``(init, apply)`` pair of pure functions; see the module docstring."""
+    """An ``(init, apply)`` pair of pure functions; see the module docstring.
+
+    ``preview`` (default ``None``) asks the simulator for a road look-ahead window under
+    :data:`PREVIEW_KEY` in every observation.
+    """
 
     init: Callable[[Params], State]
     apply: Callable[[Params, Observation, State], tuple[jnp.ndarray, State]]
+    preview: PreviewSpec | None = None

@@ -12,9 +12,10 @@ work for any :class:`~suspjax.controllers.base.Controller` and stay differentiab
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
-from suspjax.controllers.base import Controller
+from suspjax.controllers.base import PREVIEW_KEY, Controller
 
 
 def _check_corner(corner: int, n_corners: int, what: str) -> None:
@@ -41,7 +42,30 @@ def dead_corner(controller: Controller, corner: int) -> Controller:
         alive = jnp.arange(force.shape[-1]) != corner
         return jnp.where(alive, force, jnp.zeros_like(force)), state
 
-    return Controller(init, apply)
+    return Controller(init, apply, getattr(controller, "preview", None))
+
+
+#: Fault kinds, the prefix of a fault name ``f"{kind}_{corner}"`` (e.g. ``dead_front_left``).
+FAULT_KINDS = ("dead", "single")
+
+
+def fault_names(corner_names: tuple[str, ...]) -> tuple[str, ...]:
+    """Every fault name for a model's corners: ``dead_<corner>``, then ``single_<corner>``."""
+    return tuple(f"{kind}_{corner}" for kind in FAULT_KINDS for corner in corner_names if corner)
+
+
+def from_name(controller: Controller, name: str, corner_names: tuple[str, ...]) -> Controller:
+    """``controller`` with the fault ``name`` (see :func:`fault_names`) on the model whose
+    corners are ``corner_names``: ``dead_<corner>`` is :func:`dead_corner` and
+    ``single_<corner>`` :func:`single_controller` at that corner's index."""
+    for kind, wrap in (("dead", dead_corner), ("single", single_controller)):
+        corner = name.removeprefix(f"{kind}_")
+        if corner != name and corner in corner_names:
+            return wrap(controller, corner_names.index(corner))
+    raise ValueError(
+        f"fault={name!r} is not allowed: the corners {corner_names} have the faults "
+        f"{fault_names(corner_names)}"
+    )
 
 
 def single_controller(controller: Controller, source_corner: int) -> Controller:
@@ -62,13 +86,14 @@ def single_controller(controller: Controller, source_corner: int) -> Controller:
         replicated = {}
         for key, value in observation.items():
             value = jnp.asarray(value)
-            _check_corner(source_corner, value.shape[-1], "source_corner")
-            replicated[key] = jnp.broadcast_to(
-                value[..., source_corner : source_corner + 1], value.shape
-            )
+            # The road preview is (n_corners, n_points): its corner axis is the second last.
+            axis = value.ndim - 2 if key == PREVIEW_KEY else value.ndim - 1
+            _check_corner(source_corner, value.shape[axis], "source_corner")
+            one = jax.lax.slice_in_dim(value, source_corner, source_corner + 1, axis=axis)
+            replicated[key] = jnp.broadcast_to(one, value.shape)
         force, state = controller.apply(params, replicated, state)
         force = jnp.asarray(force)
         one = force[..., source_corner : source_corner + 1]
         return jnp.broadcast_to(one, force.shape), state
 
-    return Controller(init, apply)
+    return Controller(init, apply, getattr(controller, "preview", None))

@@ -134,26 +134,58 @@ def lqr_gain(model: Model, vehicle: Any, Q, R, N=None) -> jnp.ndarray:
         R: shape ``(n_corners, n_corners)``, symmetric positive definite, 1/N².
         N: optional cross weight, shape ``(4 n_corners, n_corners)``.
 
+    On a model with a ``relative_basis`` ``W`` (the full car, whose 16 relative states have
+    2 redundant "warp" directions, see :mod:`suspjax.models.full_car`) the Riccati equation
+    is solved on the subspace ``x = W ξ`` (``Wᵀ Q W``, ``Wᵀ N``) and ``K = K_ξ W⁺``: the
+    optimum for every state the vehicle can be in on a level road, with no feedback of
+    the road's warp (an uncontrollable integrator of the road).
+
     Returns:
         ``K``, shape ``(n_corners, 4 n_corners)``, SPEC sign (``u = −K x``). Differentiable
         with respect to ``Q``, ``R``, ``N`` and the vehicle parameters (implicit
         differentiation of the Riccati equation, see :mod:`suspjax.controllers.riccati`).
     """
     a, b, _ = model.linearise(vehicle)
+    q, n = jnp.asarray(Q), None if N is None else jnp.asarray(N)
+    basis = _design_basis(model, vehicle)
+    if basis is not None:
+        # Design on the subspace the vehicle's own motion reaches, x = W xi (xi = L x):
+        # the directions outside it (the full car's warp) are uncontrollable and get no
+        # feedback, K = K_xi L.
+        w, left = basis
+        a, b, q = left @ a @ w, left @ b, w.T @ q @ w
+        n = None if n is None else w.T @ n
     r = jnp.asarray(R)
-    x = solve_care(a, b, Q, r, N)
+    x = solve_care(a, b, q, r, n)
     r = 0.5 * (r + r.T).astype(x.dtype)
-    xb_n = b.T @ x if N is None else b.T @ x + jnp.asarray(N, x.dtype).T
-    return jnp.linalg.solve(r, xb_n)
+    xb_n = b.T @ x if n is None else b.T @ x + jnp.asarray(n, x.dtype).T
+    gain = jnp.linalg.solve(r, xb_n)
+    return gain if basis is None else gain @ basis[1]
+
+
+def _design_basis(model: Model, vehicle: Any):
+    """``(W, L)`` with ``L W = I`` and ``L`` zero outside ``range(W)`` (``L = W⁺``), or
+    ``None`` when the relative basis is a minimal state (``model.relative_basis`` is None)."""
+    if getattr(model, "relative_basis", None) is None:
+        return None
+    w = jnp.asarray(model.relative_basis(vehicle))
+    return w, jnp.linalg.solve(w.T @ w, w.T)
 
 
 def closed_loop_eigenvalues(model: Model, vehicle: Any, K) -> jnp.ndarray:
     """Eigenvalues of ``A − B K`` on the linear model, shape ``(4 n_corners,)``, complex, 1/s.
 
     The loop is stable when every real part is negative. (``jnp.linalg.eigvals`` runs on
-    the CPU backend.)
+    the CPU backend.) On a model with a ``relative_basis`` (the full car) they are those of
+    the loop on that subspace, shape ``(n,)`` (14 on the full car): the two warp directions
+    outside it are not states of the vehicle.
     """
     a, b, _ = model.linearise(vehicle)
+    basis = _design_basis(model, vehicle)
+    if basis is not None:
+        w, left = basis
+        a, b = left @ a @ w, left @ b
+        K = jnp.asarray(K, a.dtype) @ w
     return jnp.linalg.eigvals(a - b @ jnp.asarray(K, a.dtype))
 
 

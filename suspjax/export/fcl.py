@@ -26,38 +26,23 @@ the negative (a comment line in the file says so). fuzzylite does not clip input
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
 
 from suspjax.controllers.fuzzy import FuzzyParams
-from suspjax.export.fis import exported_system, format_number
+from suspjax.export._common import exported_system, format_number
 from suspjax.io import write_atomic
 
 __all__ = ["to_fcl", "write_fcl"]
 
 
-def to_fcl(
-    params: FuzzyParams,
-    *,
-    name: str = "suspjax_flc",
-    input_names: Sequence[str] | None = None,
-    input_ranges: Sequence[tuple[float, float] | None] | None = None,
-    output_name: str = "force",
-    saturate_inputs: bool = True,
-) -> str:
+def to_fcl(params: FuzzyParams, **options) -> str:
     """IEC 61131-7 FCL text (fuzzylite dialect: Gaussian terms) of the controller ``G · y``.
 
-    Arguments as :func:`suspjax.export.fis.to_fis` (``name`` is the ``FUNCTION_BLOCK`` name).
+    Arguments as :func:`suspjax.export.fis.to_fis`: ``**options`` are the keyword arguments
+    of :func:`~suspjax.export.exported_system` (``name`` is the ``FUNCTION_BLOCK`` name).
     Numbers are written with ``repr`` (round-trip exact).
     """
-    system = exported_system(
-        params,
-        name=name,
-        input_names=input_names,
-        input_ranges=input_ranges,
-        output_name=output_name,
-        saturate_inputs=saturate_inputs,
-    )
+    system = exported_system(params, **options)
     f = format_number
     out = system.output_name
     lines = [

@@ -39,13 +39,21 @@ from suspjax.controllers.lqr import LQR_STATE_KEYS
 
 
 class FastController(NamedTuple):
-    """``init(params) -> state`` and ``apply(params, observation, state) -> (force, state)``.
+    """``init(params) -> state`` and ``apply(prepared, observation, state) -> (force, state)``.
 
     ``observation`` and ``force`` are per-corner tuples of ``(B,)`` arrays (module docstring).
+    ``prepare(params) -> prepared`` runs once, outside the time loop (``None``: the params
+    themselves): splitting a parameter array into its entries there, not in every step,
+    keeps the reverse pass from scattering each step's cotangents back into the arrays.
     """
 
     init: Callable[[Any], Any]
     apply: Callable[[Any, dict, Any], tuple[tuple, Any]]
+    prepare: Callable[[Any], Any] | None = None
+
+    def prepared(self, params):
+        """What ``apply`` takes for ``params``."""
+        return params if self.prepare is None else self.prepare(params)
 
 
 def _memoryless_init(params):
@@ -92,16 +100,20 @@ def state_feedback() -> FastController:
         per_corner = [observation[key] for key in LQR_STATE_KEYS]
         n = len(per_corner[0])
         x = [per_corner[q][c] for c in range(n) for q in range(len(LQR_STATE_KEYS))]
-        gain = params.gain
+        gain = params  # prepared: gain[i][j], scalars or (B,)
         forces = []
         for i in range(n):
-            total = gain[i, 0] * x[0]
+            total = gain[i][0] * x[0]
             for j in range(1, len(x)):
-                total = total + gain[i, j] * x[j]
+                total = total + gain[i][j] * x[j]
             forces.append(-total)
         return tuple(forces), state
 
-    return FastController(_memoryless_init, apply)
+    def prepare(params):
+        g = jnp.asarray(params.gain)
+        return tuple(tuple(g[i, j] for j in range(g.shape[1])) for i in range(g.shape[0]))
+
+    return FastController(_memoryless_init, apply, prepare)
 
 
 def _reduce(fn, values):
@@ -239,6 +251,32 @@ def _ca2_bwd(res, ct):
 _centre_average_2.defvjp(_ca2_fwd, _ca2_bwd)
 
 
+class SplitFuzzy(NamedTuple):
+    """Two-input :class:`~suspjax.controllers.fuzzy.FuzzyParams` split into their entries
+    (tuples of scalars, or of ``(B,)`` arrays with one set per road): what the
+    hand-written centre-average takes, prepared once outside the time loop."""
+
+    centres: tuple
+    widths: tuple
+    rules: tuple
+    scaling: tuple
+    output_gain: Any
+
+
+def split_fuzzy(params) -> SplitFuzzy:
+    """:class:`SplitFuzzy` of two-input fuzzy params."""
+    n_sets = tuple(int(np.shape(c)[0]) for c in params.centres)
+    return SplitFuzzy(
+        tuple(tuple(params.centres[i][j] for j in range(n_sets[i])) for i in range(2)),
+        tuple(tuple(params.widths[i][j] for j in range(n_sets[i])) for i in range(2)),
+        tuple(
+            tuple(params.rule_outputs[j, kk] for kk in range(n_sets[1])) for j in range(n_sets[0])
+        ),
+        (params.input_scaling[0], params.input_scaling[1]),
+        params.output_gain,
+    )
+
+
 def centre_average(
     params, inputs: Sequence, *, saturate_inputs: bool = True, custom_gradient: bool = True
 ):
@@ -252,22 +290,21 @@ def centre_average(
     ``∂y/∂log μ_j = p_j (t_j − y)`` form, shared terms computed once); otherwise by JAX.
     Both give the same gradient (tested); docs/PERFORMANCE.md measures the difference.
     """
-    n_sets = tuple(int(np.shape(c)[0]) for c in params.centres)
+    if isinstance(params, SplitFuzzy):
+        n_sets = tuple(len(c) for c in params.centres)
+    else:
+        n_sets = tuple(int(np.shape(c)[0]) for c in params.centres)
     k = len(n_sets)
     if len(inputs) != k:
         raise ValueError(f"the fuzzy params have {k} inputs, got {len(inputs)}")
     dtype = jnp.result_type(*inputs)
-    scaling = params.input_scaling
     if k == 2 and saturate_inputs and custom_gradient:
         # A hand-written backward (docs/PERFORMANCE.md: XLA's fusion of the automatic one
         # recomputed shared terms into every consumer, 20x the forward's arithmetic).
-        cs = tuple(tuple(params.centres[i][j] for j in range(n_sets[i])) for i in range(2))
-        ws = tuple(tuple(params.widths[i][j] for j in range(n_sets[i])) for i in range(2))
-        rules = tuple(
-            tuple(params.rule_outputs[j, kk] for kk in range(n_sets[1])) for j in range(n_sets[0])
-        )
+        split = params if isinstance(params, SplitFuzzy) else split_fuzzy(params)
         xs = tuple(jnp.asarray(x, dtype) for x in inputs)
-        return _centre_average_2(cs, ws, rules, (scaling[0], scaling[1]), xs)
+        return _centre_average_2(split.centres, split.widths, split.rules, split.scaling, xs)
+    scaling = params.input_scaling
     mems, sums = [], []
     for i in range(k):
         e, s = _shifted_memberships(
@@ -292,15 +329,25 @@ def centre_average(
     return contract((), 0) / _reduce(jnp.multiply, sums)
 
 
+#: ``stack_corners="auto"`` stacks the corners for batches of at most this many roads.
+STACK_BELOW = 256
+
+
 def fuzzy_controller(
     inputs: Sequence[str] = ("susp_deflection", "susp_velocity"),
     *,
     sign: str = "thesis",
     saturate_inputs: bool = True,
     custom_gradient: bool = True,
+    stack_corners: bool | str = "auto",
 ) -> FastController:
     """The batched twin of :func:`suspjax.controllers.fuzzy.fuzzy_controller` (same arguments;
     ``custom_gradient`` as in :func:`centre_average`).
+
+    ``stack_corners``: run one inference over the corners concatenated, ``(n_corners B,)``,
+    instead of one per corner — half the operations per step, which matters where the step
+    is bound by the number of kernels, not their width (small batches, and their gradient;
+    docs/PERFORMANCE.md). ``"auto"``: for batches of at most :data:`STACK_BELOW` roads.
 
     One inference per corner with the shared :class:`~suspjax.controllers.fuzzy.FuzzyParams`;
     ``u = −G y`` with ``sign="thesis"`` (the default), ``+G y`` with ``"spec"``.
@@ -318,6 +365,19 @@ def fuzzy_controller(
 
     def apply(params, observation, state):
         n = len(observation[inputs[0]])
+        batch = jnp.shape(observation[inputs[0]][0])
+        stack = stack_corners is True or (
+            stack_corners == "auto" and len(batch) == 1 and batch[0] <= STACK_BELOW
+        )
+        if stack and n > 1 and jnp.ndim(params.output_gain) == 0:
+            # One inference over (n_corners B,): half the ops (and the compile) of one per corner.
+            x = [jnp.concatenate(observation[name]) for name in inputs]
+            y = centre_average(
+                params, x, saturate_inputs=saturate_inputs, custom_gradient=custom_gradient
+            )
+            u = factor * params.output_gain * y
+            size = u.shape[0] // n
+            return tuple(u[i * size : (i + 1) * size] for i in range(n)), state
         forces = []
         for corner in range(n):
             x = [observation[name][corner] for name in inputs]
@@ -327,7 +387,8 @@ def fuzzy_controller(
             forces.append(factor * params.output_gain * y)
         return tuple(forces), state
 
-    return FastController(_memoryless_init, apply)
+    split = len(inputs) == 2 and saturate_inputs and custom_gradient
+    return FastController(_memoryless_init, apply, split_fuzzy if split else None)
 
 
 def dead_corner(controller: FastController, corner: int) -> FastController:
@@ -340,7 +401,7 @@ def dead_corner(controller: FastController, corner: int) -> FastController:
             raise ValueError(f"corner={corner} is not a corner index in 0 … {len(force) - 1}")
         return tuple(jnp.zeros_like(f) if i == corner else f for i, f in enumerate(force)), state
 
-    return FastController(controller.init, apply)
+    return FastController(controller.init, apply, controller.prepare)
 
 
 def single_controller(controller: FastController, source_corner: int) -> FastController:
@@ -353,4 +414,4 @@ def single_controller(controller: FastController, source_corner: int) -> FastCon
         force, state = controller.apply(params, replicated, state)
         return tuple(force[source] for _ in force), state
 
-    return FastController(controller.init, apply)
+    return FastController(controller.init, apply, controller.prepare)

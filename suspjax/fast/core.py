@@ -32,14 +32,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from suspjax.cost import TERMS, CostSpec
-from suspjax.fast.controllers import FastController
+from suspjax.fast.controllers import STACK_BELOW, FastController
 from suspjax.fast.models import FastModel, rk4
 from suspjax.iso2631 import _normal_form
 from suspjax.metrics import METRICS, ONSET_TOLERANCE, SETTLING_BAND, _names
 from suspjax.rollout import DIVERGENCE_THRESHOLD
 
-#: Per-corner signals an observation offers (the front axle adds ``roll``/``roll_rate``).
-_OBSERVED = (
+#: Per-corner signals an observation offers (and ``roll``/``roll_rate``, 0 without roll).
+OBSERVED = (
     "susp_deflection",
     "susp_velocity",
     "body_displacement",
@@ -47,6 +47,8 @@ _OBSERVED = (
     "body_acc",
     "wheel_velocity",
     "tire_deflection",
+    "roll",
+    "roll_rate",
 )
 
 
@@ -74,8 +76,8 @@ class FastResult(NamedTuple):
 
 
 def _observation(sig: dict, n_corners: int) -> dict:
-    obs = {k: sig[k] for k in _OBSERVED}
-    for key in ("roll", "roll_rate"):
+    obs = {k: sig[k] for k in OBSERVED[:-2]}
+    for key in OBSERVED[-2:]:
         value = sig.get(key)
         if value is None:
             value = jnp.zeros_like(sig["susp_deflection"][0])
@@ -159,16 +161,19 @@ class _Accumulator:
 
         acc_sig, defl, force = sig["body_acc"], sig["susp_deflection"], sig["force"]
         tire, sv = sig["tire_load"], sig["susp_velocity"]
+
+        def add_squares(names, c, m):
+            # ride (Wk), handling (tire load ratio), travel, effort: shared by metrics and cost
+            ratio = tire[c] * ctx["inv_static"][c]
+            for name, x in zip(names, (wk[c], ratio, defl[c], force[c]), strict=True):
+                out[name, c] = acc[name, c] + masked(x * x, m)
+
         if self.metrics:
             m = window(self.k_metrics)
             for c in range(self.n):
                 a, d, u = acc_sig[c], defl[c], force[c]
-                ratio = tire[c] * ctx["inv_static"][c]
                 out["ss_acc", c] = acc["ss_acc", c] + masked(a * a, m)
-                out["ss_wk", c] = acc["ss_wk", c] + masked(wk[c] * wk[c], m)
-                out["ss_defl", c] = acc["ss_defl", c] + masked(d * d, m)
-                out["ss_tire", c] = acc["ss_tire", c] + masked(ratio * ratio, m)
-                out["ss_force", c] = acc["ss_force", c] + masked(u * u, m)
+                add_squares(("ss_wk", "ss_tire", "ss_defl", "ss_force"), c, m)
                 over = (jnp.abs(d) > ctx["travel_limit"][c]).astype(a.dtype)
                 lift = (ctx["static"][c] + tire[c] <= ctx["lift_threshold"]).astype(a.dtype)
                 out["n_over", c] = acc["n_over", c] + masked(over, m)
@@ -198,11 +203,7 @@ class _Accumulator:
                 out["pen_travel", c] = acc["pen_travel", c] + masked(ot * ot, m)
                 out["pen_force", c] = acc["pen_force", c] + masked(of * of, m)
                 if not self.share:
-                    ratio = tire[c] * ctx["inv_static"][c]
-                    out["c_wk", c] = acc["c_wk", c] + masked(wk[c] * wk[c], m)
-                    out["c_tire", c] = acc["c_tire", c] + masked(ratio * ratio, m)
-                    out["c_defl", c] = acc["c_defl", c] + masked(d * d, m)
-                    out["c_force", c] = acc["c_force", c] + masked(u * u, m)
+                    add_squares(("c_wk", "c_tire", "c_defl", "c_force"), c, m)
         return out
 
 
@@ -283,6 +284,24 @@ def _finish_cost(acc, n, n_steps, k0, spec: CostSpec, share: bool):
     return terms
 
 
+@jax.custom_vjp
+def _ct_fence(one, values):
+    """Identity on ``values``; in reverse mode their cotangents are divided by the runtime 1
+    ``one``, so XLA computes each once instead of inside every consumer (see ``fence``)."""
+    return values
+
+
+def _ct_fence_fwd(one, values):
+    return values, one
+
+
+def _ct_fence_bwd(one, ct):
+    return jnp.zeros_like(one), tuple(c / one for c in ct)
+
+
+_ct_fence.defvjp(_ct_fence_fwd, _ct_fence_bwd)
+
+
 def _skip_steps(skip, dt, n_steps, what):
     k0 = int(round(float(skip) / float(dt)))
     if k0 < 0 or k0 >= n_steps:
@@ -293,6 +312,24 @@ def _skip_steps(skip, dt, n_steps, what):
     return k0
 
 
+class _Options(NamedTuple):
+    """The static options of :func:`simulate` (documented there) that a block run uses."""
+
+    metrics: bool = True
+    travel_limit: Any = 0.1
+    step_like: bool = False
+    skip: float = 0.0
+    cost: CostSpec | None = None
+    outputs: tuple[str, ...] = ()
+    batch_params: bool = False
+    chunk: int = 100
+    checkpoint: str | None = "step"
+    unroll: int = 1
+    fence: bool = True
+    grad_fence: bool = False
+    stack_corners: bool | str = "auto"
+
+
 def _simulate_block(
     model: FastModel,
     vehicle: Any,
@@ -300,50 +337,11 @@ def _simulate_block(
     controller_params: Any,
     roads: jnp.ndarray,
     dt: float,
-    *,
-    metrics: bool = True,
-    travel_limit: float | Any = 0.1,
-    step_like: bool = False,
-    skip: float = 0.0,
-    cost: CostSpec | None = None,
-    outputs: tuple[str, ...] = (),
-    batch_params: bool = False,
-    chunk: int = 100,
-    checkpoint: str | None = "step",
-    unroll: int = 1,
-    fence: bool = True,
+    opts: _Options,
 ) -> FastResult:
-    """Simulate a batch of roads in closed loop and score it without storing trajectories.
-
-    Pure: ``jit``, ``grad`` and shard it as you need (everything but the arrays is static).
-
-    Args:
-        model: a :class:`~suspjax.fast.models.FastModel`.
-        vehicle: its parameter pytree; each leaf a scalar or ``(B,)`` (one vehicle per road).
-        controller: a :class:`~suspjax.fast.controllers.FastController`.
-        controller_params: its parameter pytree (the per-road controller's type).
-        roads: ``(B, 2 n_steps + 1, n_corners)``, m, sampled every ``dt / 2`` (as
-            :func:`suspjax.rollout.simulate_batch`).
-        dt: step, s.
-        metrics: accumulate every metric of :func:`suspjax.metrics.compute_metrics`.
-        travel_limit, step_like, skip: as :func:`suspjax.metrics.compute_metrics`.
-        cost: accumulate the tuning cost's terms (:func:`suspjax.cost.cost_terms`) with its
-            own ``skip`` window.
-        outputs: names of per-step signals to return in full (``"body_acc"``, ``"force"``
-            ... any key of the per-road model's outputs); empty by default (no trajectory).
-        batch_params: ``controller_params`` carries a leading road axis (one set per road).
-        chunk: steps per chunk (see the module docstring; the nearest divisor of
-            ``n_steps`` is used, see :func:`pick_chunk`).
-        checkpoint: what reverse mode stores: ``"step"`` (default) only each step's carry
-            (the step is recomputed in the backward pass), ``"chunk"`` only each chunk's
-            first carry (the chunk is recomputed, storing its steps), ``"both"`` (chunk
-            boundaries, then per step: the least memory, one more forward), ``None``
-            every intermediate of every step.
-        unroll: inner-scan unroll factor.
-
-    Returns:
-        A :class:`FastResult`.
-    """
+    """:func:`simulate` on one block of roads (every road at once)."""
+    metrics, travel_limit, step_like, skip, cost = opts[:5]
+    outputs, batch_params, chunk, checkpoint, unroll, fence, grad_fence, stack_corners = opts[5:]
     roads = jnp.asarray(roads)
     n_c = model.n_corners
     if roads.ndim != 3 or roads.shape[2] != n_c or roads.shape[1] % 2 != 1:
@@ -353,6 +351,7 @@ def _simulate_block(
     k_metrics = _skip_steps(skip, dt, n_steps, "skip")
     k_cost = _skip_steps(cost.skip, dt, n_steps, "cost.skip") if cost is not None else 0
     params = _batch_last(controller_params) if batch_params else controller_params
+    params = controller.prepared(params)  # once, outside the time loop
 
     zero = jnp.zeros((batch,), dtype)
     probe = model.signals(vehicle, model.initial_state(batch, dtype), (zero,) * n_c, (zero,) * n_c)
@@ -393,7 +392,13 @@ def _simulate_block(
         has_roll=has_roll,
     )
     sections = _normal_form(float(dt))
+    # Small batches are bound by the number of kernels per step, not their width (as the
+    # fuzzy controller's stack_corners): filter the corners' accelerations as one array.
+    stack_wk = n_c > 1 and (
+        stack_corners is True or (stack_corners == "auto" and batch <= STACK_BELOW)
+    )
     use_fence = fence
+    use_ct_fence = fence and grad_fence
     # A runtime 1 (XLA cannot fold it): dividing by it is an identity in value that XLA
     # treats as expensive, so it materialises the value once instead of recomputing it.
     first = roads[0, 0, 0]
@@ -402,21 +407,32 @@ def _simulate_block(
     def fence_fn(values):
         return tuple(v / one for v in values)
 
+    def ct_fence_fn(values):
+        return _ct_fence(one, tuple(values))
+
     def step(carry, xs):
         state, ctrl_state, held, wk_state, acc, first_bad = carry
         r0, r_half, r1, k = xs
         r0, r_half, r1 = (tuple(r[c] for c in range(n_c)) for r in (r0, r_half, r1))
         fz = fence_fn if use_fence else None
+        cz = ct_fence_fn if use_ct_fence else None
+        if cz is not None:
+            state, held = cz(state), cz(held)
         aux = model.prepare(vehicle, state, fz)
         obs = _observation(model.signals(vehicle, state, held, r0, fz, aux), n_c)
         command, ctrl_state = controller.apply(params, obs, ctrl_state)
         command = tuple(jnp.asarray(u, dtype) for u in command)
+        if cz is not None:
+            command = cz(command)
         sig = model.signals(vehicle, state, command, r0, fz, aux)
         if use_fence:
             sig = {k: fz(v) if isinstance(v, tuple) else fz((v,))[0] for k, v in sig.items()}
+        wk_in = sig["body_acc"]
+        if stack_wk:  # one filter over the corners side by side: half the operations
+            wk_in = (jnp.concatenate(wk_in),)
         wk_out, new_wk = [], []
-        for c in range(n_c):
-            u = sig["body_acc"][c]
+        for c in range(len(wk_in)):
+            u = wk_in[c]
             for i, (sigma, omega, c1, c2, d) in enumerate(sections):
                 x1, x2 = wk_state[c][2 * i], wk_state[c][2 * i + 1]
                 y = c1 * x1 + c2 * x2 + d * u
@@ -425,8 +441,10 @@ def _simulate_block(
             wk_out.append(u)
         new_wk = tuple(
             tuple(v for pair in new_wk[c * len(sections) : (c + 1) * len(sections)] for v in pair)
-            for c in range(n_c)
+            for c in range(len(wk_in))
         )
+        if stack_wk:
+            wk_out = [wk_out[0][c * batch : (c + 1) * batch] for c in range(n_c)]
         acc = accumulator.update(acc, sig, wk_out, k, ctx)
         magnitude = jnp.abs(state[0])
         for s in state[1:]:
@@ -437,7 +455,7 @@ def _simulate_block(
         def derivative(s, r):
             return model.derivative(vehicle, s, command, r, fz, aux)
 
-        new_state = rk4(derivative, state, dt, r0, r_half, r1, fence=fz)
+        new_state = rk4(derivative, state, dt, r0, r_half, r1, fence=fz, ct_fence=cz)
         ys = {name: sig[name] for name in outputs}
         return (new_state, ctrl_state, command, new_wk, acc, first_bad), ys
 
@@ -466,7 +484,10 @@ def _simulate_block(
     remat_chunks = checkpoint in ("chunk", "both")
     if remat_chunks:
         chunk_body = jax.checkpoint(chunk_body)
-    wk0 = tuple(tuple(zero for _ in range(2 * len(sections))) for _ in range(n_c))
+    wk_zero = jnp.zeros((n_c * batch,), dtype) if stack_wk else zero
+    wk0 = tuple(
+        tuple(wk_zero for _ in range(2 * len(sections))) for _ in range(1 if stack_wk else n_c)
+    )
     carry = (
         model.initial_state(batch, dtype),
         controller.init(params),
@@ -556,6 +577,8 @@ def simulate(
     checkpoint: str | None = "step",
     unroll: int = 1,
     fence: bool = True,
+    grad_fence: bool = False,
+    stack_corners: bool | str = "auto",
     block_size: int | None | str = "auto",
 ) -> FastResult:
     """Simulate a batch of roads in closed loop and score it without storing trajectories.
@@ -586,6 +609,15 @@ def simulate(
             every intermediate of every step.
         unroll: inner-scan unroll factor.
         fence: compute each shared intermediate of the step once (see below).
+        stack_corners: filter the corners' accelerations (ISO 2631 Wk) as one
+            ``(n_corners B,)`` array: half the operations per step, which pays where the step
+            is bound by the number of kernels (small batches and their gradient); ``"auto"``:
+            for at most :data:`suspjax.fast.controllers.STACK_BELOW` roads. (The fuzzy
+            controller has its own ``stack_corners``.)
+        grad_fence: with ``fence``, also fence the cotangents of each RK4 stage's input,
+            the step's state and command in reverse mode (``grad`` only; the forward is
+            unchanged): 10 % fewer flops in the gradient, no change in its time at 16 roads
+            (docs/PERFORMANCE.md), hence off by default.
         block_size: roads simulated together; a larger batch runs block after block
             (``lax.map``), which keeps a block's working set in cache. ``"auto"``:
             :data:`CPU_BLOCK` on CPU, the whole batch elsewhere; ``None``: the whole batch.
@@ -600,24 +632,26 @@ def simulate(
     Returns:
         A :class:`FastResult`.
     """
-    options = dict(
-        metrics=metrics,
-        travel_limit=travel_limit,
-        step_like=step_like,
-        skip=skip,
-        cost=cost,
-        outputs=tuple(outputs),
-        batch_params=batch_params,
-        chunk=chunk,
-        checkpoint=checkpoint,
-        unroll=unroll,
-        fence=fence,
+    options = _Options(
+        metrics,
+        travel_limit,
+        step_like,
+        skip,
+        cost,
+        tuple(outputs),
+        batch_params,
+        chunk,
+        checkpoint,
+        unroll,
+        fence,
+        grad_fence,
+        stack_corners,
     )
     roads = jnp.asarray(roads)
     batch = roads.shape[0] if roads.ndim == 3 else 0
     block = _resolve_block(block_size, batch)
     if block is None:
-        return _simulate_block(model, vehicle, controller, controller_params, roads, dt, **options)
+        return _simulate_block(model, vehicle, controller, controller_params, roads, dt, options)
     n_blocks = -(-batch // block)
     size = n_blocks * block
 
@@ -642,7 +676,7 @@ def simulate(
             new_leaves[i] = x
         block_vehicle = jax.tree_util.tree_unflatten(treedef, new_leaves)
         params = block_params if batch_params else controller_params
-        return _simulate_block(model, block_vehicle, controller, params, block_roads, dt, **options)
+        return _simulate_block(model, block_vehicle, controller, params, block_roads, dt, options)
 
     result = jax.lax.map(one_block, mapped)
     result = jax.tree_util.tree_map(lambda y: y.reshape((size,) + y.shape[2:])[:batch], result)

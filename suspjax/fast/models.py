@@ -302,16 +302,18 @@ def quarter_car(
     )
 
 
-def rk4(derivative, state, dt, road0, road_half, road1, *, fence=None):
+def rk4(derivative, state, dt, road0, road_half, road1, *, fence=None, ct_fence=None):
     """One classic RK4 step on a tuple state (the same arithmetic as suspjax.rollout.rk4_step).
 
     ``fence`` (``tuple -> tuple``, identity in value) is applied to each stage's derivative
-    (see :func:`suspjax.fast.core.simulate`).
+    (see :func:`suspjax.fast.core.simulate`); ``ct_fence`` (identity, fences cotangents only)
+    to each stage's input state, so reverse mode computes each stage's cotangent once.
     """
     half = 0.5 * dt
 
     def shift(s, k, h):
-        return tuple(x + h * kx for x, kx in zip(s, k, strict=True))
+        out = tuple(x + h * kx for x, kx in zip(s, k, strict=True))
+        return out if ct_fence is None else ct_fence(out)
 
     def f(s, r):
         d = derivative(s, r)

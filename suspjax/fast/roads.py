@@ -28,21 +28,11 @@ import jax.numpy as jnp
 from suspjax.roads._util import smooth_unit_step
 from suspjax.roads.grid import time_grid
 
+#: Wheel counts the fast generator covers (one track, or the two tracks of an axle).
+FAST_WHEELS = (1, 2)
+
 # The module (``suspjax.roads.iso8608`` the attribute is the function of that name).
 _iso = importlib.import_module("suspjax.roads.iso8608")
-
-
-def _draws(key, m, dtype, lower, upper, spacing, jitter):
-    """(frequencies, phases) of one synthesis, as ``iso8608._synthesise.source`` draws them."""
-    k_phase, k_offset = jax.random.split(key)
-    phases = 2.0 * jnp.pi * jax.random.uniform(k_phase, (m,), jnp.float32).astype(dtype)
-    if jitter:
-        u = jax.random.uniform(k_offset, (m,), jnp.float32).astype(dtype)
-    else:
-        u = jnp.full((m,), 0.5, dtype)
-    if spacing == "log":
-        return lower * (upper / lower) ** u, phases
-    return lower + (upper - lower) * u, phases
 
 
 def _track(freqs, weights, phases, speed, h, n_samples, block):
@@ -103,25 +93,23 @@ def _generate(
     dtype,
     road_block,
 ):
-    k = jnp.arange(m + 1, dtype=dtype) / m
-    if spacing == "log":
-        edges = n_min * (n_max / n_min) ** k
-    else:
-        edges = n_min + (n_max - n_min) * k
-    lower, upper = edges[:-1], edges[1:]
-    amplitudes = jnp.sqrt(2.0 * _iso._band_variance(g0, lower, upper, w))
+    lower, upper, amplitudes = _iso._bins(g0, n_min, n_max, m, spacing, w, dtype)
     block = max(1, int(math.ceil(math.sqrt(n_samples))))
     t = jnp.arange(n_samples, dtype=dtype) * jnp.asarray(h, dtype)
     fade = smooth_unit_step(t, 0.0, fade_in)
 
     def one(road_key):
-        f1, p1 = _draws(jax.random.fold_in(road_key, 0), m, dtype, lower, upper, spacing, jitter)
+        f1, p1 = _iso._draws(
+            jax.random.fold_in(road_key, 0), m, dtype, lower, upper, spacing, jitter
+        )
         left = _track(f1[None], amplitudes[None], p1[None], speed, h, n_samples, block)
         if n_wheels == 1:
             return (left * fade)[:, None]
         if tracks == "identical":
             return jnp.stack([left, left], axis=1) * fade[:, None]
-        f2, p2 = _draws(jax.random.fold_in(road_key, 1), m, dtype, lower, upper, spacing, jitter)
+        f2, p2 = _iso._draws(
+            jax.random.fold_in(road_key, 1), m, dtype, lower, upper, spacing, jitter
+        )
         if rho_fn is not None:
             rho_1 = jnp.clip(jnp.asarray(rho_fn(f1), dtype), 0.0, 1.0)
             rho_2 = jnp.clip(jnp.asarray(rho_fn(f2), dtype), 0.0, 1.0)
@@ -171,6 +159,11 @@ def iso8608_batch(
     (same keys and options; module docstring), shape ``(n_roads, 2 n_steps + 1, n_wheels)``,
     m. ``road_block`` roads are generated at a time (bounds the working memory).
     """
+    if isinstance(n_wheels, bool) or n_wheels not in FAST_WHEELS:
+        raise ValueError(
+            f"n_wheels={n_wheels!r} is not allowed here: suspjax.fast.iso8608_batch generates "
+            f"n_wheels in {FAST_WHEELS}; use suspjax.roads.iso8608_batch for others"
+        )
     t = time_grid(duration, dt, dtype=dtype)
     dtype = t.dtype
     # Validate every option exactly as the per-road generator does (on a 2-sample grid).

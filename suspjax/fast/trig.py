@@ -4,14 +4,16 @@ Why not ``jnp.sin``: inside the batched closed loop XLA:CPU duplicates a transce
 every fused kernel that consumes it (31 sines in one compiled step where 4 are needed, see
 docs/PERFORMANCE.md), and ``lax.optimization_barrier`` does not stop it. Arithmetic is
 duplicated too, but it is cheap. The result is accurate to a few ulp for any argument below
-about 1e6 rad in float32 (1e9 in float64) and differentiable (the polynomials' derivatives
-are the other function's polynomials to the same accuracy).
+about 1e6 rad in float32 (1e9 in float64) and differentiable: ``d sin = cos dx``,
+``d cos = −sin dx`` (a custom JVP — autodiff of the Horner chains tripled the gradient's
+operations for no accuracy).
 """
 
 from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 # pi/2 split in two parts (Cody-Waite): the first has few significant bits, so k * part1 is
@@ -26,6 +28,7 @@ def _terms(dtype) -> int:
     return 6 if jnp.finfo(dtype).bits <= 32 else 10
 
 
+@jax.custom_jvp
 def sincos(x):
     """``(sin x, cos x)`` elementwise, for a floating array ``x`` (rad)."""
     x = jnp.asarray(x)
@@ -48,3 +51,10 @@ def sincos(x):
     sin_x = jnp.where(q >= 2, -sin_x, sin_x)
     cos_x = jnp.where((q == 1) | (q == 2), -cos_x, cos_x)
     return sin_x, cos_x
+
+
+@sincos.defjvp
+def _sincos_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    s, c = sincos(x)
+    return (s, c), (c * dx, -s * dx)

@@ -38,7 +38,10 @@ def make_loss(
             model, vehicle_, controller, params, roads, dt, metrics=False, cost=cost, **options
         )
         means = {k: jnp.mean(v) for k, v in result.cost.items()}
-        return means["total"], {k: means[k] for k in TERMS}
+        # As suspjax.tuning.make_loss: a diverged road makes the cost infinite (the tuner
+        # then skips the step).
+        total = jnp.where(jnp.any(result.diverged), jnp.inf, means["total"])
+        return total, {k: means[k] for k in TERMS}
 
     return loss
 

@@ -45,6 +45,11 @@ class Model(NamedTuple):
             thesis's relative state basis: ``dx/dt = A x + B u + E dz_r/dt``.
         static_tire_load: ``params -> (n_corners,)`` static tire loads, N.
         state_names: names of the state vector's entries (for reports and errors).
+        relative_basis: ``None`` when the ``4 n_corners`` relative states of
+            :func:`linearise` are a minimal state (quarter car, front axle); otherwise
+            ``params -> W``, shape ``(4 n_corners, n)``, whose columns span the relative
+            states the vehicle's own motion reaches (the full car's 16 have 2 redundant
+            directions); LQR is designed on that subspace.
     """
 
     name: str
@@ -57,6 +62,7 @@ class Model(NamedTuple):
     outputs: Callable
     linearise: Callable
     static_tire_load: Callable
+    relative_basis: Callable | None = None
 
     @property
     def n_corners(self) -> int:

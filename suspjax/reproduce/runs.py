@@ -44,21 +44,9 @@ def config_paths(names: list[str] | None = None, folder: Path = CONFIG_DIR) -> l
 
 def run_config(stem: str, cfg: dict) -> Run:
     """Build and evaluate one validated config (every controller on every scenario)."""
-    from suspjax.build import build_all
-    from suspjax.evaluate import evaluate
+    from suspjax.evaluate import evaluate_config
 
-    model, vehicle, scenarios, controllers = build_all(cfg)
-    sim = cfg["simulation"]
-    evaluation = evaluate(
-        model,
-        vehicle,
-        controllers,
-        scenarios,
-        sim["dt"],
-        travel_limit=sim["travel_limit"],
-        skip=sim["metrics_skip"],
-    )
-    return Run(stem, cfg, model, vehicle, scenarios, controllers, evaluation)
+    return Run(stem, cfg, *evaluate_config(cfg))
 
 
 def _last_change_onset(road: np.ndarray, tol: float) -> int:

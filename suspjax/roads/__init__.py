@@ -1,9 +1,11 @@
 """Road inputs (SPEC §4): heights in m, positive up, sampled on the simulation grid.
 
 A road for one simulation is an array of shape ``(n_samples, n_wheels)``: the road
-height under each wheel (wheel 0 left, wheel 1 right; one wheel for the quarter car)
-at the times of :func:`time_grid` (spacing ``dt / 2``, as RK4 needs). A batch of
-roads adds a leading axis (:func:`stack_roads`, :func:`iso8608_batch`) so that
+height under each wheel (wheel 0 left, wheel 1 right; one wheel for the quarter car;
+front left, front right, rear left, rear right for the full car, whose rear wheels see
+the front wheels' road ``rear_delay = wheelbase / speed`` later) at the times of
+:func:`time_grid` (spacing ``dt / 2``, as RK4 needs). A batch of roads adds a leading
+axis (:func:`stack_roads`, :func:`iso8608_batch`) so that
 :func:`suspjax.rollout.simulate_batch` runs them all at once.
 """
 

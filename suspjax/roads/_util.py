@@ -8,11 +8,43 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-#: Which wheels a one-sided input acts on. Wheel 0 is left, wheel 1 right (SPEC §2).
+#: Which wheels a one-sided input acts on. Wheel 0 is left, wheel 1 right (SPEC §2); on
+#: the full car "left" is wheels 0 and 2 (front and rear left), "right" wheels 1 and 3.
 SIDES: tuple[str, ...] = ("both", "left", "right")
 
-#: Wheel counts a road can have: 1 (quarter car) or 2 (front axle: left, right).
-N_WHEELS: tuple[int, ...] = (1, 2)
+#: Wheel counts a road can have: 1 (quarter car), 2 (front axle: left, right) or 4 (full
+#: car: front left, front right, rear left, rear right; the rear wheels see the front
+#: wheels' road ``rear_delay = wheelbase / speed`` later).
+N_WHEELS: tuple[int, ...] = (1, 2, 4)
+
+_N_WHEELS_ALLOWED = (
+    "(1 = quarter car, 2 = front axle with wheel 0 left and wheel 1 right, 4 = full car: "
+    "front left, front right, rear left, rear right)"
+)
+
+
+def check_n_wheels(n_wheels) -> None:
+    if isinstance(n_wheels, bool) or n_wheels not in N_WHEELS:
+        raise ValueError(
+            f"n_wheels={n_wheels!r} is not allowed: n_wheels must be one of {N_WHEELS} "
+            + _N_WHEELS_ALLOWED
+        )
+
+
+def check_rear_delay(rear_delay, n_wheels: int) -> None:
+    """``rear_delay`` (s) is required with 4 wheels (>= 0) and refused otherwise."""
+    if n_wheels == 4:
+        if rear_delay is None:
+            raise ValueError(
+                "rear_delay=None is not allowed with n_wheels=4: give the time the rear wheels "
+                "meet the road after the front ones, wheelbase / speed, in s"
+            )
+        check_nonnegative("rear_delay", rear_delay)
+    elif rear_delay is not None:
+        raise ValueError(
+            f"rear_delay={rear_delay!r} is not allowed with n_wheels={n_wheels!r}: "
+            "rear_delay is only used with n_wheels=4 (full car)"
+        )
 
 
 def concrete_float(value) -> float | None:
@@ -58,11 +90,7 @@ def as_time(t) -> jnp.ndarray:
 
 def wheel_mask(side: str, n_wheels: int) -> np.ndarray:
     """0/1 weights, shape ``(n_wheels,)``: which wheels an input with ``side`` acts on."""
-    if isinstance(n_wheels, bool) or n_wheels not in N_WHEELS:
-        raise ValueError(
-            f"n_wheels={n_wheels!r} is not allowed: n_wheels must be one of {N_WHEELS} "
-            "(1 = quarter car, 2 = front axle with wheel 0 left and wheel 1 right)"
-        )
+    check_n_wheels(n_wheels)
     check_choice("side", side, SIDES)
     if n_wheels == 1:
         if side != "both":
@@ -71,17 +99,33 @@ def wheel_mask(side: str, n_wheels: int) -> np.ndarray:
                 "so side must be 'both'"
             )
         return np.ones((1,))
-    return {
+    axle = {
         "both": np.array([1.0, 1.0]),
         "left": np.array([1.0, 0.0]),
         "right": np.array([0.0, 1.0]),
     }[side]
+    return np.tile(axle, n_wheels // 2)
 
 
 def to_wheels(profile: jnp.ndarray, side: str, n_wheels: int) -> jnp.ndarray:
     """Spread a 1-D profile ``(n_samples,)`` onto wheels: ``(n_samples, n_wheels)``."""
     mask = jnp.asarray(wheel_mask(side, n_wheels), profile.dtype)
     return profile.reshape(-1, 1) * mask.reshape(1, -1)
+
+
+def spread(profile_at: Callable, t: jnp.ndarray, side: str, n_wheels: int, rear_delay):
+    """A profile ``profile_at(times) -> (n_samples,)`` on the wheels, ``(n_samples, n_wheels)``.
+
+    With 4 wheels the front wheels see ``profile_at(t)`` and the rear ones the same road
+    ``rear_delay`` s later, ``profile_at(t - rear_delay)`` (exactly, not interpolated).
+    """
+    if n_wheels != 4:
+        return to_wheels(profile_at(t), side, n_wheels)
+    delay = jnp.asarray(rear_delay, t.dtype)
+    axle = jnp.asarray(wheel_mask(side, 2), t.dtype).reshape(1, -1)
+    front = profile_at(t).reshape(-1, 1) * axle
+    rear = profile_at(t - delay).reshape(-1, 1) * axle
+    return jnp.concatenate([front, rear], axis=1)
 
 
 def smooth_unit_step(t: jnp.ndarray, start, rise_time) -> jnp.ndarray:

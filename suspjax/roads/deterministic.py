@@ -5,7 +5,10 @@ returns road heights (m, positive up, measured from the level road) of shape
 ``(len(t), n_wheels)``. Wheel 0 is the left wheel and wheel 1 the right one; with
 ``n_wheels=1`` (quarter car) ``side`` must be ``"both"``. ``side="left"`` /
 ``"right"`` puts the input under one wheel only and leaves the other at 0 (the
-thesis's "different bumps on both wheels").
+thesis's "different bumps on both wheels"). With ``n_wheels=4`` (full car: front left,
+front right, rear left, rear right) the rear wheels meet the same road ``rear_delay``
+seconds (wheelbase / speed) after the front ones: rear wheel ``i + 2`` sees wheel ``i``'s
+profile evaluated at ``t - rear_delay``; ``side`` then picks the left or right track.
 
 All functions are pure ``jax.numpy`` (they ``jit``, ``vmap`` and differentiate with
 respect to the heights, times and lengths); option strings and ``n_wheels`` are
@@ -24,10 +27,11 @@ from suspjax.roads._util import (
     check_choice,
     check_nonnegative,
     check_positive,
+    check_rear_delay,
     check_value,
     concrete_float,
     smooth_unit_step,
-    to_wheels,
+    spread,
 )
 
 #: Instantaneous-frequency laws of :func:`sine_sweep`.
@@ -45,6 +49,7 @@ def step(
     rise_time=0.0,
     side: str = "both",
     n_wheels: int = 2,
+    rear_delay=None,
 ) -> jnp.ndarray:
     """A step in road height.
 
@@ -58,20 +63,26 @@ def step(
             ``start + rise_time``, continuous in value and slope (C1), so integrators
             can be cross-checked on it.
         side: ``"both"``, ``"left"`` (wheel 0 only) or ``"right"`` (wheel 1 only).
-        n_wheels: 1 (quarter car) or 2 (front axle).
+        n_wheels: 1 (quarter car), 2 (front axle) or 4 (full car).
+        rear_delay: with 4 wheels (required there), the time the rear wheels meet the road
+            after the front ones, s (>= 0): wheelbase / speed.
 
     Returns:
         Road heights, m, shape ``(n_samples, n_wheels)``.
     """
     t = as_time(t)
     check_nonnegative("rise_time", rise_time)
-    return _step(t, height, start, rise_time, side=side, n_wheels=n_wheels)
+    check_rear_delay(rear_delay, n_wheels)
+    delay = 0.0 if rear_delay is None else rear_delay
+    return _step(t, height, start, rise_time, delay, side=side, n_wheels=n_wheels)
 
 
 @functools.partial(jax.jit, static_argnames=("side", "n_wheels"))
-def _step(t, height, start, rise_time, *, side, n_wheels):
-    profile = jnp.asarray(height, t.dtype) * smooth_unit_step(t, start, rise_time)
-    return to_wheels(profile, side, n_wheels)
+def _step(t, height, start, rise_time, rear_delay, *, side, n_wheels):
+    def profile(tt):
+        return jnp.asarray(height, t.dtype) * smooth_unit_step(tt, start, rise_time)
+
+    return spread(profile, t, side, n_wheels, rear_delay)
 
 
 def double_step(
@@ -84,6 +95,7 @@ def double_step(
     rise_time=0.0,
     side: str = "both",
     n_wheels: int = 2,
+    rear_delay=None,
 ) -> jnp.ndarray:
     """Two consecutive steps (the thesis's "two consecutive step inputs", §6.3).
 
@@ -98,7 +110,9 @@ def double_step(
         second_height: second step height, m; ``None`` (default) repeats ``height``.
         rise_time: rise time of each step, s (>= 0; see :func:`step`).
         side: ``"both"``, ``"left"`` or ``"right"`` (both steps on the same wheels).
-        n_wheels: 1 or 2.
+        n_wheels: 1, 2 or 4.
+        rear_delay: with 4 wheels (required there), the rear wheels' delay, s (see
+            :func:`step`).
 
     Returns:
         Road heights, m, shape ``(n_samples, n_wheels)``.
@@ -111,15 +125,9 @@ def double_step(
             "second_start must be >= start"
         )
     second_height = height if second_height is None else second_height
-    first = step(t, height=height, start=start, rise_time=rise_time, side=side, n_wheels=n_wheels)
-    second = step(
-        t,
-        height=second_height,
-        start=second_start,
-        rise_time=rise_time,
-        side=side,
-        n_wheels=n_wheels,
-    )
+    common = dict(rise_time=rise_time, side=side, n_wheels=n_wheels, rear_delay=rear_delay)
+    first = step(t, height=height, start=start, **common)
+    second = step(t, height=second_height, start=second_start, **common)
     return first + second
 
 
@@ -132,6 +140,7 @@ def obstacle(
     ramp_length=0.5,
     n_wheels: int = 1,
     side: str = "both",
+    rear_delay=None,
 ) -> jnp.ndarray:
     """Paper 001's obstacle: a rise of ``height`` met at ``start`` at ``speed``; it stays raised.
 
@@ -148,8 +157,10 @@ def obstacle(
         start: time the wheel reaches the foot of the ramp, s (paper: 1).
         speed: vehicle speed, m/s (> 0; paper: 20).
         ramp_length: horizontal length of the ramp, m (>= 0).
-        n_wheels: 1 (quarter car, the paper's model; default) or 2.
+        n_wheels: 1 (quarter car, the paper's model; default), 2 or 4.
         side: ``"both"``, ``"left"`` or ``"right"``.
+        rear_delay: with 4 wheels (required there), the rear wheels' delay, s: wheelbase /
+            speed.
 
     Returns:
         Road heights, m, shape ``(n_samples, n_wheels)``.
@@ -163,6 +174,7 @@ def obstacle(
         rise_time=ramp_length / speed,
         side=side,
         n_wheels=n_wheels,
+        rear_delay=rear_delay,
     )
 
 
@@ -176,6 +188,7 @@ def bump(
     shape: str = "cosine",
     side: str = "both",
     n_wheels: int = 2,
+    rear_delay=None,
 ) -> jnp.ndarray:
     """A single bump of given length and height, driven over at constant speed.
 
@@ -193,7 +206,9 @@ def bump(
         start: time the wheel meets the bump, s.
         shape: ``"cosine"`` (default) or ``"half_sine"``.
         side: ``"both"``, ``"left"`` or ``"right"``.
-        n_wheels: 1 or 2.
+        n_wheels: 1, 2 or 4.
+        rear_delay: with 4 wheels (required there), the rear wheels' delay, s (see
+            :func:`step`).
 
     Returns:
         Road heights, m, shape ``(n_samples, n_wheels)``.
@@ -202,21 +217,27 @@ def bump(
     check_positive("length", length)
     check_positive("speed", speed)
     check_choice("shape", shape, BUMP_SHAPES)
-    return _bump(t, height, length, speed, start, shape=shape, side=side, n_wheels=n_wheels)
+    check_rear_delay(rear_delay, n_wheels)
+    delay = 0.0 if rear_delay is None else rear_delay
+    return _bump(t, height, length, speed, start, delay, shape=shape, side=side, n_wheels=n_wheels)
 
 
 @functools.partial(jax.jit, static_argnames=("shape", "side", "n_wheels"))
-def _bump(t, height, length, speed, start, *, shape, side, n_wheels):
+def _bump(t, height, length, speed, start, rear_delay, *, shape, side, n_wheels):
     dtype = t.dtype
-    s = jnp.asarray(speed, dtype) * (t - jnp.asarray(start, dtype)) / jnp.asarray(length, dtype)
-    inside = (s >= 0.0) & (s <= 1.0)
-    sc = jnp.clip(s, 0.0, 1.0)
-    if shape == "cosine":
-        unit = 0.5 * (1.0 - jnp.cos(2.0 * jnp.pi * sc))
-    else:
-        unit = jnp.sin(jnp.pi * sc)
-    profile = jnp.asarray(height, dtype) * jnp.where(inside, unit, jnp.zeros_like(unit))
-    return to_wheels(profile, side, n_wheels)
+
+    def profile(tt):
+        s = jnp.asarray(speed, dtype) * (tt - jnp.asarray(start, dtype))
+        s = s / jnp.asarray(length, dtype)
+        inside = (s >= 0.0) & (s <= 1.0)
+        sc = jnp.clip(s, 0.0, 1.0)
+        if shape == "cosine":
+            unit = 0.5 * (1.0 - jnp.cos(2.0 * jnp.pi * sc))
+        else:
+            unit = jnp.sin(jnp.pi * sc)
+        return jnp.asarray(height, dtype) * jnp.where(inside, unit, jnp.zeros_like(unit))
+
+    return spread(profile, t, side, n_wheels, rear_delay)
 
 
 def sweep_phase(tau, *, f_start, f_end, sweep_time, method: str = "linear"):
@@ -256,6 +277,7 @@ def sine_sweep(
     taper=0.0,
     side: str = "both",
     n_wheels: int = 2,
+    rear_delay=None,
 ) -> jnp.ndarray:
     """A sine sweep (chirp) in road height, for frequency-response tests.
 
@@ -277,7 +299,9 @@ def sine_sweep(
         taper: duration of a raised-cosine fade-in at the start and fade-out at the end,
             s (>= 0, at most ``sweep_time / 2``); 0 (default) for none.
         side: ``"both"``, ``"left"`` or ``"right"``.
-        n_wheels: 1 or 2.
+        n_wheels: 1, 2 or 4.
+        rear_delay: with 4 wheels (required there), the rear wheels' delay, s (see
+            :func:`step`).
 
     Returns:
         Road heights, m, shape ``(n_samples, n_wheels)``.
@@ -292,6 +316,7 @@ def sine_sweep(
     tp, st = concrete_float(taper), concrete_float(sweep_time)
     if tp is not None and st is not None:
         check_value("taper", taper, lambda v: v <= 0.5 * st, f"<= sweep_time / 2 = {0.5 * st}")
+    check_rear_delay(rear_delay, n_wheels)
     return _sine_sweep(
         t,
         amplitude,
@@ -300,6 +325,7 @@ def sine_sweep(
         sweep_time,
         start,
         taper,
+        0.0 if rear_delay is None else rear_delay,
         method=method,
         side=side,
         n_wheels=n_wheels,
@@ -307,16 +333,22 @@ def sine_sweep(
 
 
 @functools.partial(jax.jit, static_argnames=("method", "side", "n_wheels"))
-def _sine_sweep(t, amplitude, f_start, f_end, sweep_time, start, taper, *, method, side, n_wheels):
+def _sine_sweep(
+    t, amplitude, f_start, f_end, sweep_time, start, taper, rear_delay, *, method, side, n_wheels
+):
     dtype = t.dtype
     T = jnp.asarray(sweep_time, dtype)
-    tau = t - jnp.asarray(start, dtype)
-    inside = (tau >= 0.0) & (tau <= T)
-    tau_c = jnp.clip(tau, 0.0, T)
-    phase = sweep_phase(tau_c, f_start=f_start, f_end=f_end, sweep_time=T, method=method)
-    window = smooth_unit_step(tau_c, 0.0, taper) * (1.0 - smooth_unit_step(tau_c, T - taper, taper))
-    # With taper = 0 the fade-out factor would be 0 exactly at tau = T; keep the sample.
-    window = jnp.where(jnp.asarray(taper, dtype) > 0, window, jnp.ones_like(window))
-    z = jnp.asarray(amplitude, dtype) * jnp.sin(phase) * window
-    profile = jnp.where(inside, z, jnp.zeros_like(z))
-    return to_wheels(profile, side, n_wheels)
+
+    def profile(tt):
+        tau = tt - jnp.asarray(start, dtype)
+        inside = (tau >= 0.0) & (tau <= T)
+        tau_c = jnp.clip(tau, 0.0, T)
+        phase = sweep_phase(tau_c, f_start=f_start, f_end=f_end, sweep_time=T, method=method)
+        fade_out = 1.0 - smooth_unit_step(tau_c, T - taper, taper)
+        window = smooth_unit_step(tau_c, 0.0, taper) * fade_out
+        # With taper = 0 the fade-out factor would be 0 exactly at tau = T; keep the sample.
+        window = jnp.where(jnp.asarray(taper, dtype) > 0, window, jnp.ones_like(window))
+        z = jnp.asarray(amplitude, dtype) * jnp.sin(phase) * window
+        return jnp.where(inside, z, jnp.zeros_like(z))
+
+    return spread(profile, t, side, n_wheels, rear_delay)

@@ -32,6 +32,12 @@ a function of ``n``). The left track depends only on the key, not on ``tracks`` 
 ``n_wheels``: a quarter-car road equals the left track of the front-axle road drawn
 with the same key and options.
 
+Four wheels (``n_wheels=4``, the full car: front left, front right, rear left, rear
+right): the front wheels are the two tracks above; each rear wheel runs in its front
+wheel's track ``rear_delay`` seconds later (``rear_delay = wheelbase / speed``), i.e. it
+sees the same synthesis at ``x = speed (t - rear_delay)`` with the fade-in delayed too,
+so ``rear(t) = front(t - rear_delay)`` exactly (0 before the rear wheels start).
+
 Everything is deterministic for a given ``jax.random`` key, pure ``jax.numpy``,
 ``jit``/``vmap``-able (option strings, ``n_wheels`` and ``n_components`` are static)
 and differentiable with respect to ``speed``, the roughness and ``t``.
@@ -47,11 +53,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from suspjax.roads._util import (
-    N_WHEELS,
     as_time,
     check_choice,
+    check_n_wheels,
     check_nonnegative,
     check_positive,
+    check_rear_delay,
     check_value,
     concrete_float,
     smooth_unit_step,
@@ -252,6 +259,7 @@ def iso8608(
     jitter: bool = True,
     waviness: float = 2.0,
     fade_in=0.5,
+    rear_delay=None,
 ) -> jnp.ndarray:
     """A random ISO 8608 road, seen at constant ``speed`` at the times ``t``.
 
@@ -264,7 +272,8 @@ def iso8608(
         road_class: ISO 8608 class letter ``"A"`` .. ``"H"`` (case-insensitive), or a
             number > 0 taken as ``G_d(n0)`` in m^3.
         speed: vehicle speed, m/s (> 0).
-        n_wheels: 1 (quarter car, one track) or 2 (wheel 0 left, wheel 1 right).
+        n_wheels: 1 (quarter car, one track), 2 (wheel 0 left, wheel 1 right) or 4 (full
+            car: front left, front right, rear left, rear right; see the module docstring).
         tracks: with two wheels, ``"identical"`` (the same track under both wheels),
             ``"independent"`` (independent tracks) or ``"correlated"``.
         correlation: for ``tracks="correlated"`` only (required there): ``rho`` in
@@ -288,6 +297,8 @@ def iso8608(
             ``0 <= t <= fade_in``, s (>= 0; 0 for none), so that the vehicle, which
             starts at equilibrium on a level road, does not start with a jump in road
             height. It lowers the variance in the first ``fade_in`` seconds only.
+        rear_delay: with 4 wheels (required there), the time the rear wheels reach a point
+            of the road after the front ones, s (>= 0): wheelbase / speed.
 
     Returns:
         Road heights, m, shape ``(n_samples, n_wheels)``, dtype of ``t`` (floating).
@@ -299,11 +310,8 @@ def iso8608(
     dtype = t.dtype
     g0 = class_roughness(road_class)
     check_positive("speed", speed)
-    if isinstance(n_wheels, bool) or n_wheels not in N_WHEELS:
-        raise ValueError(
-            f"n_wheels={n_wheels!r} is not allowed: n_wheels must be one of {N_WHEELS} "
-            "(1 = quarter car, 2 = front axle with wheel 0 left and wheel 1 right)"
-        )
+    check_n_wheels(n_wheels)
+    check_rear_delay(rear_delay, n_wheels)
     check_choice("tracks", tracks, TRACKS)
     if tracks == "correlated":
         if correlation is None:
@@ -337,6 +345,7 @@ def iso8608(
         jnp.asarray(n_min, dtype),
         jnp.asarray(n_max, dtype),
         jnp.asarray(fade_in, dtype),
+        jnp.asarray(0.0 if rear_delay is None else rear_delay, dtype),
         n_wheels=n_wheels,
         two_tracks=tracks != "identical",
         rho_fn=correlation if callable(correlation) else None,
@@ -345,6 +354,35 @@ def iso8608(
         jitter=bool(jitter),
         w=w,
     )
+
+
+def _bins(g0, n_min, n_max, m: int, spacing: str, waviness: float, dtype):
+    """The ``m`` bins of the synthesis: ``(lower, upper, amplitudes)``, each ``(m,)``
+    (cycles/m, cycles/m, m); shared with :mod:`suspjax.fast.roads`."""
+    k = jnp.arange(m + 1, dtype=dtype) / m
+    if spacing == "log":
+        edges = n_min * (n_max / n_min) ** k
+    else:
+        edges = n_min + (n_max - n_min) * k
+    lower, upper = edges[:-1], edges[1:]
+    return lower, upper, jnp.sqrt(2.0 * _band_variance(g0, lower, upper, waviness))
+
+
+def _draws(key, m: int, dtype, lower, upper, spacing: str, jitter: bool):
+    """One independent synthesis from ``key``: (frequencies, phases), each ``(m,)``.
+
+    The draws are float32 whatever ``dtype``, so float32 and float64 runs with one key give
+    the same road (to float32 precision).
+    """
+    k_phase, k_offset = jax.random.split(key)
+    phases = 2.0 * jnp.pi * jax.random.uniform(k_phase, (m,), jnp.float32).astype(dtype)
+    if jitter:
+        u = jax.random.uniform(k_offset, (m,), jnp.float32).astype(dtype)
+    else:
+        u = jnp.full((m,), 0.5, dtype)
+    if spacing == "log":
+        return lower * (upper / lower) ** u, phases
+    return lower + (upper - lower) * u, phases
 
 
 @functools.partial(
@@ -359,6 +397,7 @@ def _synthesise(
     n_min,
     n_max,
     fade_in,
+    rear_delay,
     *,
     n_wheels,
     two_tracks,
@@ -370,54 +409,41 @@ def _synthesise(
 ):
     """The synthesis behind :func:`iso8608`, on validated arguments (jitted, cached)."""
     dtype = t.dtype
-    k = jnp.arange(m + 1, dtype=dtype) / m
-    if spacing == "log":
-        edges = n_min * (n_max / n_min) ** k
-    else:
-        edges = n_min + (n_max - n_min) * k
-    lower, upper = edges[:-1], edges[1:]
-    amplitudes = jnp.sqrt(2.0 * _band_variance(g0, lower, upper, w))
+    lower, upper, amplitudes = _bins(g0, n_min, n_max, m, spacing, w, dtype)
 
     def source(j):
-        """One independent synthesis: (frequencies, phases), each shape (m,).
+        """One independent synthesis: (frequencies, phases), each shape (m,)."""
+        return _draws(jax.random.fold_in(key, j), m, dtype, lower, upper, spacing, jitter)
 
-        The draws are float32 whatever ``dtype``, so float32 and float64 runs with one
-        key give the same road (to float32 precision).
-        """
-        k_phase, k_offset = jax.random.split(jax.random.fold_in(key, j))
-        phases = 2.0 * jnp.pi * jax.random.uniform(k_phase, (m,), jnp.float32).astype(dtype)
-        if jitter:
-            u = jax.random.uniform(k_offset, (m,), jnp.float32).astype(dtype)
-        else:
-            u = jnp.full((m,), 0.5, dtype)
-        if spacing == "log":
-            freqs = lower * (upper / lower) ** u
-        else:
-            freqs = lower + (upper - lower) * u
-        return freqs, phases
-
-    x = speed * t
     freqs_1, phases_1 = source(0)
-    left = _sum_of_cosines(x, freqs_1, amplitudes, phases_1)
-    if n_wheels == 1:
-        columns = [left]
-    elif not two_tracks:
-        columns = [left, left]
-    else:
+    if n_wheels > 1 and two_tracks:
         freqs_2, phases_2 = source(1)
-        if rho_fn is not None:
+
+    def tracks_at(tt):
+        """The track(s) under one axle at the times ``tt``, faded in: a list of columns."""
+        x = speed * tt
+        left = _sum_of_cosines(x, freqs_1, amplitudes, phases_1)
+        if n_wheels == 1:
+            columns = [left]
+        elif not two_tracks:
+            columns = [left, left]
+        elif rho_fn is not None:
             rho_1 = jnp.clip(jnp.asarray(rho_fn(freqs_1), dtype), 0.0, 1.0)
             rho_2 = jnp.clip(jnp.asarray(rho_fn(freqs_2), dtype), 0.0, 1.0)
             right = _sum_of_cosines(x, freqs_1, rho_1 * amplitudes, phases_1) + _sum_of_cosines(
                 x, freqs_2, jnp.sqrt(1.0 - rho_2**2) * amplitudes, phases_2
             )
+            columns = [left, right]
         else:  # a constant rho; "independent" is rho = 0 (right = z_2 exactly)
             z_2 = _sum_of_cosines(x, freqs_2, amplitudes, phases_2)
-            right = rho * left + jnp.sqrt(1.0 - rho**2) * z_2
-        columns = [left, right]
-    road = jnp.stack(columns, axis=1)
-    fade = smooth_unit_step(t, 0.0, fade_in)
-    return road * fade.reshape(-1, 1)
+            columns = [left, rho * left + jnp.sqrt(1.0 - rho**2) * z_2]
+        fade = smooth_unit_step(tt, 0.0, fade_in)
+        return [c * fade for c in columns]
+
+    columns = tracks_at(t)
+    if n_wheels == 4:  # the rear axle runs in the front axle's tracks, rear_delay later
+        columns += tracks_at(t - rear_delay)
+    return jnp.stack(columns, axis=1)
 
 
 def iso8608_batch(key, t, n_roads: int, **kwargs) -> jnp.ndarray:
