@@ -105,14 +105,20 @@ def summary() -> str:
     if grad:
         lines.append(
             "| gradient of the tuning cost | B × s | grad / forward | "
-            "grad / fast forward | grad compile s | temp MiB |"
+            "grad / fast forward | grad compile s | compile CPU s | temp MiB |"
         )
-        lines.append("|---|---|---|---|---|---|")
+        lines.append("|---|---|---|---|---|---|---|")
         for r in grad["rows"]:
+            cpu = r.get("grad_compile_cpu_s")
             lines.append(
                 f"| {r['row']} | {r['B']} × {r['duration_s']:.0f} | "
                 f"{r['grad_over_forward']:.2f} | {r['grad_over_fast_forward']:.2f} | "
-                f"{r['grad_compile_s']:.1f} | {r['grad_temp_MiB']:.1f} |"
+                f"{r['grad_compile_s']:.1f} | {fmt(cpu)} | {r['grad_temp_MiB']:.1f} |"
+            )
+        for r in grad.get("tuning_step_compile", []):
+            lines.append(
+                f"\nCompile of the whole tuning step ({r['loss']} loss): {r['compile_s']:.1f} s "
+                f"wall, {r['compile_cpu_s']:.1f} CPU s (load {r['load']:.1f})."
             )
         lines.append("")
     if tun:

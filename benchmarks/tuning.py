@@ -6,7 +6,8 @@ free, adam (0.05, cosine, clip 1), a fresh batch of 16 class-C training roads ×
 step drawn from ``fold_in(key, step)`` (the same roads), early stop on a plateau (patience
 40) or 150 steps. Rows:
 
-* ``fast roads + fast loss`` — suspjax.fast.iso8608_batch and suspjax.fast.make_loss;
+* ``fast roads + fast loss`` — suspjax.fast.iso8608_batch and suspjax.fast.make_loss (what
+  ``python -m suspjax.tune`` runs for this config, through ``suspjax.tune_setup``);
 * ``fast roads + per-road loss`` — the per-road simulator's gradient;
 * ``per-road roads + per-road loss`` — what ``python -m suspjax.tune`` ran before it used
   ``suspjax.tune_setup`` (the fast roads), timed over
@@ -142,7 +143,7 @@ def main():
     print({k: v for k, v in rows[-1].items() if k != "raw"}, flush=True)
     partial = run_variant(
         s,
-        "per-road roads + per-road loss (python -m suspjax.tune)",
+        "per-road roads + per-road loss (python -m suspjax.tune before)",
         "per-road",
         "per-road",
         max_steps=5 if OPTS["quick"] else 15,

@@ -108,7 +108,9 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
             loss,
             sampler,
             opt,
-            key=jax.random.fold_in(key, len(tuned)),
+            # Every tuned controller trains on the same road stream, so that two of them
+            # (robust vs nominal, with and without preview) differ only in what they are.
+            key=jax.random.fold_in(key, 0),
             vehicle=vehicle,
             out_dir=ckpt_dir,
             label=name,

@@ -367,6 +367,8 @@ def test_bad_arguments_are_refused():
         fast.simulate(fast.front_axle(), vehicle, fast.passive(), (), jnp.zeros((2, 10, 2)), DT)
     with pytest.raises(ValueError, match="trig"):
         fast.front_axle(trig="table")
+    with pytest.raises(ValueError, match="stack_corners"):
+        fast.fuzzy_controller(stack_corners="yes")
     with pytest.raises(ValueError, match="unknown output"):
         fast.simulate(
             fast.front_axle(),

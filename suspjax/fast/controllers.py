@@ -333,6 +333,12 @@ def centre_average(
 STACK_BELOW = 256
 
 
+def check_stack(stack_corners) -> None:
+    """Refuse a ``stack_corners`` other than ``True``, ``False`` or ``"auto"``."""
+    if not (isinstance(stack_corners, bool) or stack_corners == "auto"):
+        raise ValueError(f"stack_corners={stack_corners!r} is not one of (True, False, 'auto')")
+
+
 def fuzzy_controller(
     inputs: Sequence[str] = ("susp_deflection", "susp_velocity"),
     *,
@@ -361,6 +367,7 @@ def fuzzy_controller(
         )
     if sign not in SIGNS:
         raise ValueError(f"sign={sign!r} is not one of {SIGNS}")
+    check_stack(stack_corners)
     factor = -1.0 if sign == "thesis" else 1.0
 
     def apply(params, observation, state):

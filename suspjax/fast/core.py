@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from suspjax.cost import TERMS, CostSpec
-from suspjax.fast.controllers import STACK_BELOW, FastController
+from suspjax.fast.controllers import STACK_BELOW, FastController, check_stack
 from suspjax.fast.models import FastModel, rk4
 from suspjax.iso2631 import _normal_form
 from suspjax.metrics import METRICS, ONSET_TOLERANCE, SETTLING_BAND, _names
@@ -647,6 +647,7 @@ def simulate(
         grad_fence,
         stack_corners,
     )
+    check_stack(stack_corners)
     roads = jnp.asarray(roads)
     batch = roads.shape[0] if roads.ndim == 3 else 0
     block = _resolve_block(block_size, batch)

@@ -6,6 +6,20 @@ import jax
 import jax.numpy as jnp
 
 
+def jacobians_at_equilibrium(rhs, n_q: int, n_u: int, n_r: int):
+    """``(d rhs/dq, d rhs/du, d rhs/dr)`` of ``rhs(q, u, r)`` at ``q = u = r = 0``.
+
+    One compiled program instead of ~1000 dispatched ops: about 6x less CPU when called
+    eagerly (every config build checks ``dt`` on the linearisation); under an outer trace
+    (``jit``, ``grad``) it is inlined as usual.
+    """
+
+    def jacobians(q, u, r):
+        return tuple(jax.jacfwd(rhs, argnums=i)(q, u, r) for i in range(3))
+
+    return jax.jit(jacobians)(jnp.zeros((n_q,)), jnp.zeros((n_u,)), jnp.zeros((n_r,)))
+
+
 def relative_basis_linearisation(rhs, n_q, n_u, n_r, transform, road_map):
     """Linearise ``rhs(q, u, r)`` (physical state ``q``) into the relative basis.
 
@@ -20,12 +34,7 @@ def relative_basis_linearisation(rhs, n_q, n_u, n_r, transform, road_map):
         ``(A, B, E, residual)`` where ``residual`` is the road-displacement coefficient
         (zero up to round-off; returned so tests can check it).
     """
-    q0 = jnp.zeros((n_q,))
-    u0 = jnp.zeros((n_u,))
-    r0 = jnp.zeros((n_r,))
-    a_q = jax.jacfwd(rhs, argnums=0)(q0, u0, r0)
-    b_q = jax.jacfwd(rhs, argnums=1)(q0, u0, r0)
-    e_q = jax.jacfwd(rhs, argnums=2)(q0, u0, r0)
+    a_q, b_q, e_q = jacobians_at_equilibrium(rhs, n_q, n_u, n_r)
     t_inv = jnp.linalg.inv(transform)
     a = transform @ a_q @ t_inv
     b = transform @ b_q

@@ -108,3 +108,33 @@ def tire_force(tire_stiffness, tire_deflection, static_load, liftoff: bool, widt
         return dynamic
     total = static_load + dynamic
     return width * jax.nn.softplus(total / width) - static_load
+
+
+def actuated(dynamics: Callable, n_q: int, force_limit: str | None, actuator_lag: bool):
+    """``(applied_force, derivative)`` of a model, from its mechanical part.
+
+    ``dynamics(p, q, force, road) -> (dq/dt, tire_force)`` is the vehicle with the force
+    applied at each corner; this adds the actuator options every model takes (SPEC §3.3):
+    the force limit on the command, and with ``actuator_lag`` a first-order lag, whose
+    applied forces are the last ``n_corners`` state entries (after the ``n_q`` mechanical
+    ones), ``d u/dt = (limit(command) − u) / tau_a``.
+
+    Returns:
+        ``applied_force(p, state, command)`` (N per corner) and the model's
+        ``derivative(p, state, command, road)``.
+    """
+
+    def applied_force(p, state, command):
+        if actuator_lag:
+            return state[n_q:]
+        return limit_force(command, p.force_limit, force_limit)
+
+    def derivative(p, state, command, road):
+        force = applied_force(p, state, command)
+        dq, _ = dynamics(p, state[:n_q], force, road)
+        if actuator_lag:
+            target = limit_force(command, p.force_limit, force_limit)
+            return jnp.concatenate([dq, (target - force) / p.actuator_time_constant])
+        return dq
+
+    return applied_force, derivative

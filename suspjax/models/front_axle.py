@@ -20,7 +20,13 @@ import jax.numpy as jnp
 
 from suspjax._pytree import pytree_dataclass
 from suspjax.models._linear import relative_basis_linearisation
-from suspjax.models.base import FORCE_LIMIT_MODES, GRAVITY, Model, limit_force, tire_force
+from suspjax.models.base import (
+    FORCE_LIMIT_MODES,
+    GRAVITY,
+    Model,
+    actuated,
+    tire_force,
+)
 
 
 @pytree_dataclass
@@ -118,18 +124,12 @@ def front_axle(
         dq = jnp.stack([q[4], q[5], q[6], q[7], acc_z, acc_phi, acc_ul, acc_ur])
         return dq, jnp.stack([ft_l, ft_r])
 
-    def applied_force(p, state, command):
-        if actuator_lag:
-            return state[n_q:]
-        return limit_force(command, p.force_limit, force_limit)
-
-    def derivative(p, state, command, road):
-        force = applied_force(p, state, command)
-        dq, _ = _rhs(p, state[:n_q], force, road, linear, tire_liftoff)
-        if actuator_lag:
-            target = limit_force(command, p.force_limit, force_limit)
-            return jnp.concatenate([dq, (target - force) / p.actuator_time_constant])
-        return dq
+    applied_force, derivative = actuated(
+        lambda p, q, force, road: _rhs(p, q, force, road, linear, tire_liftoff),
+        n_q,
+        force_limit,
+        actuator_lag,
+    )
 
     def outputs(p, state, command, road):
         force = applied_force(p, state, command)

@@ -39,11 +39,17 @@ designs on that subspace (see docs/MODELS.md, "Full car").
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 from suspjax._pytree import pytree_dataclass
-from suspjax.models.base import FORCE_LIMIT_MODES, GRAVITY, Model, limit_force, tire_force
+from suspjax.models._linear import jacobians_at_equilibrium
+from suspjax.models.base import (
+    FORCE_LIMIT_MODES,
+    GRAVITY,
+    Model,
+    actuated,
+    tire_force,
+)
 
 #: Corner order of every per-corner array (roads, forces, observations, metrics).
 FULL_CAR_CORNERS: tuple[str, ...] = ("front_left", "front_right", "rear_left", "rear_right")
@@ -219,18 +225,12 @@ def full_car(
         dq = jnp.concatenate([q[7:14], jnp.stack([acc_z, acc_th, acc_ph]), acc_u])
         return dq, f_tire
 
-    def applied_force(p, state, command):
-        if actuator_lag:
-            return state[n_q:]
-        return limit_force(command, p.force_limit, force_limit)
-
-    def derivative(p, state, command, road):
-        force = applied_force(p, state, command)
-        dq, _ = _rhs(p, state[:n_q], force, road, linear, tire_liftoff)
-        if actuator_lag:
-            target = limit_force(command, p.force_limit, force_limit)
-            return jnp.concatenate([dq, (target - force) / p.actuator_time_constant])
-        return dq
+    applied_force, derivative = actuated(
+        lambda p, q, force, road: _rhs(p, q, force, road, linear, tire_liftoff),
+        n_q,
+        force_limit,
+        actuator_lag,
+    )
 
     def outputs(p, state, command, road):
         force = applied_force(p, state, command)
@@ -313,12 +313,9 @@ def full_car(
         def rhs(q, u, r):
             return _rhs(p, q, u, r, True, False)[0]
 
-        q0, u0, r0 = jnp.zeros((n_q,)), jnp.zeros((4,)), jnp.zeros((4,))
-        a_q = jax.jacfwd(rhs, argnums=0)(q0, u0, r0)
-        b_q = jax.jacfwd(rhs, argnums=1)(q0, u0, r0)
-        e_q = jax.jacfwd(rhs, argnums=2)(q0, u0, r0)
+        a_q, b_q, e_q = jacobians_at_equilibrium(rhs, n_q, 4, 4)
         transform, road_map = _relative_maps(p)
-        stacked = jnp.concatenate([transform, road_map], axis=1)  # (16, 18), rank 16
+        stacked = jnp.concatenate([transform, road_map], axis=1)  # (16, 18), rank 15
         physical = jnp.concatenate([a_q, e_q], axis=1)  # (14, 18)
         # pinv([T S]) = [T S]^T (Gram + y_v y_v^T)^-1: the Gram matrix is singular along
         # y_v only, and [T S]^T y_v = 0, so adding y_v y_v^T changes nothing else.

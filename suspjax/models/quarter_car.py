@@ -13,7 +13,13 @@ import jax.numpy as jnp
 
 from suspjax._pytree import pytree_dataclass
 from suspjax.models._linear import relative_basis_linearisation
-from suspjax.models.base import FORCE_LIMIT_MODES, GRAVITY, Model, limit_force, tire_force
+from suspjax.models.base import (
+    FORCE_LIMIT_MODES,
+    GRAVITY,
+    Model,
+    actuated,
+    tire_force,
+)
 
 
 @pytree_dataclass
@@ -72,19 +78,12 @@ def quarter_car(
         acc_u = (-f_susp + f_tire) / p.unsprung_mass
         return jnp.stack([vs, vu, acc_s, acc_u]), f_tire
 
-    def applied_force(p, state, command):
-        if actuator_lag:
-            return state[n_q:]
-        return limit_force(command, p.force_limit, force_limit)
-
-    def derivative(p, state, command, road):
-        force = applied_force(p, state, command)
-        dq, _ = _rhs(p, state[:n_q], force, road, tire_liftoff)
-        if actuator_lag:
-            target = limit_force(command, p.force_limit, force_limit)
-            dforce = (target - force) / p.actuator_time_constant
-            return jnp.concatenate([dq, dforce])
-        return dq
+    applied_force, derivative = actuated(
+        lambda p, q, force, road: _rhs(p, q, force, road, tire_liftoff),
+        n_q,
+        force_limit,
+        actuator_lag,
+    )
 
     def outputs(p, state, command, road):
         force = applied_force(p, state, command)
