@@ -2,6 +2,8 @@
 # on the nominal vehicle and on a distribution of vehicles (a fresh vehicle per training road:
 # sprung mass ±20 %, damper rates ±15 %, tire stiffness ±10 %, uniform), then scored on 32
 # held-out vehicles (their own seed) over the held-out roads: mean and worst-case cost.
+# Measured: robust tuning buys nothing measurable here (nor for the thesis FLC or a wider
+# spread); the experiment and its evidence are in docs/PREVIEW_ROBUST.md.
 #   python -m suspjax.tune configs/robust.yaml                 # a few minutes on 2 CPU cores
 # Every key is documented in docs/CONFIG.md.
 model:
