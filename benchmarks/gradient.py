@@ -5,7 +5,8 @@ training batch (16 class-C roads × 3 s) and on 1024 roads × 5 s; for the batch
 (``suspjax.fast.make_loss``) and the per-road code (``suspjax.tuning.make_loss``). Rows
 report value-and-gradient time / forward (cost only) time, both from the same process,
 compile times, and XLA's temporary memory. Attempts vary the checkpoint mode and the
-fuzzy backward.
+fuzzy backward; an interleaved section times the forward and the gradients alternately
+(minimum CPU s), and the tuning step's compile is measured for each gradient path.
 
     python benchmarks/gradient.py [--quick] [--flag]
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 
 from _common import setup  # noqa: I001
 
@@ -21,7 +23,7 @@ OPTS = setup(sys.argv[1:])
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-from _common import compile_timed_cpu, machine, table, timed, write_json  # noqa: E402
+from _common import block, compile_timed_cpu, machine, table, timed, write_json  # noqa: E402
 
 from suspjax import fast, front_axle  # noqa: E402
 from suspjax.controllers import fuzzy  # noqa: E402
@@ -63,9 +65,13 @@ def losses(kind, **options):
         controller = fast.fuzzy_controller(
             custom_gradient=options.pop("custom_gradient", True),
             stack_corners=options.pop("stack_corners", "auto"),
+            # explicit: the rows are labelled by it (run 3's default was False)
+            pack_params=options.pop("pack_params", False),
         )
         return fast.make_loss(
-            fast.front_axle(trig=options.pop("trig", "poly")),
+            fast.front_axle(
+                trig=options.pop("trig", "poly"), adjoint=options.pop("adjoint", False)
+            ),
             controller,
             TUNABLE,
             VEHICLE,
@@ -104,7 +110,42 @@ def measure(label, kind, road_batch, repeats=3, **options):
     return row
 
 
-def tuning_step_compile(kind):
+def interleaved(road_batch, variants, repeats=7):
+    """Forward and gradients timed alternately in one process (minimum CPU s of ``repeats``):
+    the steadier ratio on a loaded machine."""
+    raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
+    loss = losses("fast")
+    fns = {"forward": jax.jit(lambda p, r: loss(p, r)[0]).lower(raw, road_batch).compile()}
+    for label, options in variants:
+        lo = losses("fast", **options)
+        fns[label] = (
+            jax.jit(jax.value_and_grad(lambda p, r, lo=lo: lo(p, r)[0]))
+            .lower(raw, road_batch)
+            .compile()
+        )
+    load_start = os.getloadavg()[0]
+    best = {k: float("inf") for k in fns}
+    for f in fns.values():
+        block(f(raw, road_batch))
+    for _ in range(repeats):
+        for k, f in fns.items():
+            c0 = time.process_time()
+            block(f(raw, road_batch))
+            best[k] = min(best[k], time.process_time() - c0)
+    row = {
+        "B": road_batch.shape[0],
+        "duration_s": (road_batch.shape[1] - 1) / 2 * DT,
+        "repeats": repeats,
+        "min_cpu_s": best,
+        "grad_over_forward": {k: v / best["forward"] for k, v in best.items()},
+        "load_start": load_start,
+        "load_end": os.getloadavg()[0],
+    }
+    print(row, flush=True)
+    return row
+
+
+def tuning_step_compile(kind, **loss_options):
     """Compile of the whole jitted tuning step of ``suspjax.tuning.make_step`` (16 roads × 3 s
     sampled inside it by the fast generator, value and gradient, adam), as ``tune`` runs it."""
     from suspjax.tune_setup import road_sampler
@@ -114,10 +155,11 @@ def tuning_step_compile(kind):
     sample = road_sampler(3.0, DT, 16, dict(options, correlation=0.5), jnp.float32)
     optimiser = make_optimiser(OptimiserSpec("adam", 0.05, "cosine", 1.0, 150, 40, 0.0))
     raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
-    step = make_step(losses(kind), optimiser, sample)
+    step = make_step(losses(kind, **loss_options), optimiser, sample)
     args = (raw, optimiser.init(raw), jax.random.PRNGKey(0), jnp.asarray(0, jnp.int32))
     _, wall, cpu = compile_timed_cpu(step, *args)
-    row = {"loss": kind, "compile_s": wall, "compile_cpu_s": cpu, "load": os.getloadavg()[0]}
+    label = kind + "".join(f", {k}={v}" for k, v in loss_options.items())
+    row = {"loss": label, "compile_s": wall, "compile_cpu_s": cpu, "load": os.getloadavg()[0]}
     print(row, flush=True)
     return row
 
@@ -127,7 +169,11 @@ def main():
     small = roads(16, 3.0)
     rows.append(measure("fast (checkpoint=step)", "fast", small))
     rows.append(measure("per-road vmap (jax.checkpoint per step)", "per-road", small))
+    packed = dict(pack_params=True)
+    adjoints = dict(pack_params=True, adjoint=True, checkpoint="adjoint")
     attempts = [
+        ("fast, packed FLC parameters (pack_params)", packed),
+        ("fast, pack_params + plant adjoint + checkpoint=adjoint", adjoints),
         ("fast, corners not stacked", dict(stack_corners=False)),
         ("fast, no cotangent fences", dict(grad_fence=False)),
         ("fast, checkpoint=both", dict(checkpoint="both")),
@@ -138,10 +184,27 @@ def main():
     ]
     for label, options in attempts[: 2 if OPTS["quick"] else None]:
         rows.append(measure(label, "fast", small, **options))
+    ab = [
+        interleaved(
+            small,
+            [("split", {}), ("pack_params", packed), ("pack_params + adjoints", adjoints)],
+        )
+    ]
     steps = [tuning_step_compile(kind) for kind in ("fast", "per-road")]
+    steps += [tuning_step_compile("fast", **packed), tuning_step_compile("fast", **adjoints)]
     if not OPTS["quick"]:
         big = roads(1024, 5.0)
         rows.append(measure("fast (checkpoint=both)", "fast", big, repeats=2, checkpoint="both"))
+        rows.append(
+            measure(
+                "fast, pack_params (checkpoint=both)",
+                "fast",
+                big,
+                repeats=2,
+                checkpoint="both",
+                pack_params=True,
+            )
+        )
         rows.append(measure("per-road vmap (jax.checkpoint per step)", "per-road", big, repeats=2))
     fast_forward = {r["B"]: r["forward_cpu_s"] for r in rows if r["row"].startswith("fast (")}
     for r in rows:
@@ -153,6 +216,7 @@ def main():
             "options": OPTS,
             "rows": rows,
             "tuning_step_compile": steps,
+            "interleaved": ab,
             "n_params": sum(x.size for x in jax.tree_util.tree_leaves(TUNABLE.raw)),
         },
     )

@@ -184,8 +184,19 @@ def summary() -> str:
 
 
 def main():
-    quick = "--quick" in sys.argv[1:]
-    if "--summary" not in sys.argv[1:]:
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        description="Run every benchmark (each in its own process; writes "
+        "benchmarks/results/*.json) and print/write the summary table (summary.md)."
+    )
+    parser.add_argument("--quick", action="store_true", help="shorter runs, fewer repeats")
+    parser.add_argument(
+        "--summary", action="store_true", help="only rebuild summary.md from the JSON files"
+    )
+    args = parser.parse_args()
+    quick = args.quick
+    if not args.summary:
         for script, args in JOBS:
             cmd = [sys.executable, str(HERE / script), *args, *(["--quick"] if quick else [])]
             t0 = time.perf_counter()

@@ -18,7 +18,7 @@ from suspjax.controllers.passive import passive
 from suspjax.controllers.skyhook import SkyhookParams, skyhook
 from suspjax.cost import CostReferences, CostSpec, CostWeights, cost_terms
 from suspjax.fast import roads as fast_roads
-from suspjax.fast.controllers import centre_average
+from suspjax.fast.controllers import centre_average, pack_fuzzy
 from suspjax.fast.trig import sincos
 from suspjax.fast.tuning import make_loss as fast_loss
 from suspjax.models import front_axle, quarter_car
@@ -186,9 +186,10 @@ def test_quarter_car_skyhook_and_divergence():
 
 
 def test_tuning_gradient_matches_per_road():
-    """The gradient of the batched tuning loss (hand-written fuzzy backward, corners stacked,
-    cotangent fences) equals the per-road tuner's, for every FLC group, at a point away from
-    the seed, and a float64 central difference along a random direction."""
+    """The gradient of the batched tuning loss (hand-written fuzzy backward, corners stacked;
+    packed or split parameters, autodiff or hand-derived plant adjoint) equals the per-road
+    tuner's, for every FLC group, at a point away from the seed, and a float64 central
+    difference along a random direction."""
     model, vehicle = front_axle(), front_axle().default_params()
     road_batch = _roads(2, duration=0.3)[1:3]
     groups = ("centres", "widths", "rule_outputs", "output_gain", "input_scaling")
@@ -204,11 +205,28 @@ def test_tuning_gradient_matches_per_road():
     new_loss = fast_loss(fast.front_axle(), fast.fuzzy_controller(), tunable, vehicle, DT, spec)
     (v_ref, _), g_ref = jax.jit(jax.value_and_grad(ref_loss, has_aux=True))(point, road_batch)
     (v_new, _), g_new = jax.jit(jax.value_and_grad(new_loss, has_aux=True))(point, road_batch)
+    # the default packs the fuzzy parameters (2-D backward, attempt 37); this one: the scalar
+    # split with the hand-derived plant adjoint and the primal-form forward (attempts 34, 35)
+    adjoint_loss = fast_loss(
+        fast.front_axle(adjoint=True),
+        fast.fuzzy_controller(pack_params=False),
+        tunable,
+        vehicle,
+        DT,
+        spec,
+        checkpoint="adjoint",
+    )
+    (v_adj, _), g_adj = jax.jit(jax.value_and_grad(adjoint_loss, has_aux=True))(point, road_batch)
     np.testing.assert_allclose(v_new, v_ref, rtol=1e-10)
-    for a, b in zip(
-        jax.tree_util.tree_leaves(g_new), jax.tree_util.tree_leaves(g_ref), strict=True
+    np.testing.assert_allclose(v_adj, v_ref, rtol=1e-10)
+    for a, c, b in zip(
+        jax.tree_util.tree_leaves(g_new),
+        jax.tree_util.tree_leaves(g_adj),
+        jax.tree_util.tree_leaves(g_ref),
+        strict=True,
     ):
         np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-9 * float(np.max(np.abs(b))))
+        np.testing.assert_allclose(c, b, rtol=1e-7, atol=1e-9 * float(np.max(np.abs(b))))
     direction = jax.tree_util.tree_unflatten(
         treedef, [jax.random.normal(k, x.shape) for x, k in zip(leaves, keys[::-1], strict=True)]
     )
@@ -248,6 +266,17 @@ def test_hand_written_fuzzy_backward_equals_autodiff():
     np.testing.assert_allclose(got[0], want[0], rtol=1e-12)
     for a, b in zip(
         jax.tree_util.tree_leaves(got[1]), jax.tree_util.tree_leaves(want[1]), strict=True
+    ):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    # the packed parameters' 2-D backward (attempt 37), cotangents mapped back through packing
+    packed = jax.jit(
+        jax.value_and_grad(
+            lambda p, x: jnp.sum(jnp.sin(centre_average(pack_fuzzy(p), x))), argnums=(0, 1)
+        )
+    )(params, x)
+    np.testing.assert_allclose(packed[0], want[0], rtol=1e-12)
+    for a, b in zip(
+        jax.tree_util.tree_leaves(packed[1]), jax.tree_util.tree_leaves(want[1]), strict=True
     ):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
 
@@ -378,4 +407,13 @@ def test_bad_arguments_are_refused():
             jnp.zeros((1, 11, 2)),
             DT,
             outputs=("nope",),
+        )
+    with pytest.raises(ValueError, match="adjoint=True supports only"):
+        fast.front_axle(adjoint=True, linear=True)
+    # the plant's hand-derived adjoint holds the vehicle fixed: tuning it is refused
+    tunable = passive_tunable(("spring_stiffness",))
+    loss = fast_loss(fast.front_axle(adjoint=True), fast.passive(), tunable, vehicle, DT, SPEC)
+    with pytest.raises(ValueError, match="holds the vehicle's parameters fixed"):
+        jax.grad(lambda p: loss(p, jnp.zeros((1, 1001, 2)))[0])(
+            {"spring_stiffness": jnp.asarray(0.1)}
         )

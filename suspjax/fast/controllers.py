@@ -251,6 +251,80 @@ def _ca2_bwd(res, ct):
 _centre_average_2.defvjp(_ca2_fwd, _ca2_bwd)
 
 
+def _unpack(cs, ws, rules):
+    return (
+        tuple(tuple(c[j] for j in range(c.shape[0])) for c in cs),
+        tuple(tuple(w[j] for j in range(w.shape[0])) for w in ws),
+        tuple(tuple(rules[j, k] for k in range(rules.shape[1])) for j in range(rules.shape[0])),
+    )
+
+
+@jax.custom_vjp
+def _centre_average_packed(cs, ws, rules, scales, xs):
+    """:func:`_centre_average_2` with the shared parameters as arrays (``cs``, ``ws``: one
+    ``(n_i,)`` per input, ``rules``: ``(n_1, n_2)``). Same forward; the backward works on
+    ``(n_i, roads)`` rows (memberships, distances, rule sums), so the per-step cotangents of
+    the 47 shared parameters are a few 2-D reductions instead of one kernel each
+    (docs/PERFORMANCE.md, attempt 37)."""
+    return _centre_average_2(*_unpack(cs, ws, rules), scales, xs)
+
+
+def _cap_fwd(cs, ws, rules, scales, xs):
+    # The residuals as (n_i, roads) rows: the backward is a few 2-D kernels, not one per set.
+    dtype = jnp.result_type(*xs)
+    big = float(np.finfo(dtype).max ** 0.2)
+    per_input = []
+    for i in range(2):
+        c, w = cs[i], ws[i]
+        inv = 1.0 / jnp.maximum(jnp.abs(w), 1.0 / big)
+        lo, hi = jnp.min(c), jnp.max(c)
+        raw = xs[i] * scales[i]
+        xt = jnp.clip(raw, lo, hi)
+        d = (xt[None, :] - c[:, None]) * inv[:, None]
+        logs = -0.5 * d * d
+        e = jnp.exp(logs - jnp.max(logs, axis=0, keepdims=True))
+        p = e / jnp.sum(e, axis=0, keepdims=True)
+        per_input.append((p, d, inv, raw, lo, hi))
+    p1, p2 = per_input[0][0], per_input[1][0]
+    t1 = jnp.sum(rules[:, :, None] * p2[None, :, :], axis=1)
+    y = jnp.sum(p1 * t1, axis=0)
+    return y, (cs, ws, rules, scales, xs, per_input, t1, y)
+
+
+def _cap_bwd(res, ct):
+    cs, ws, rules, scales, xs, per_input, t1, y = res
+    dtype = jnp.result_type(*xs)
+    big = float(np.finfo(dtype).max ** 0.2)
+    p1, p2 = per_input[0][0], per_input[1][0]
+    t2 = jnp.sum(rules[:, :, None] * p1[:, None, :], axis=0)
+    ct_rules = jnp.sum((ct[None, :] * p1)[:, None, :] * p2[None, :, :], axis=2)
+    # y = Σ_j p_j t_j with p = softmax(log μ): ∂y/∂log μ_j = p_j (t_j − y)
+    g = (ct[None, :] * p1 * (t1 - y[None, :]), ct[None, :] * p2 * (t2 - y[None, :]))
+    ct_cs, ct_ws, ct_scales, ct_xs = [], [], [], []
+    for i in range(2):
+        p, d, inv, raw, lo, hi = per_input[i]
+        c, w = cs[i], ws[i]
+        gd = g[i] * d  # ∂y/∂(x̃ − c_j) = −gd_j inv_j
+        ct_xt = -jnp.sum(gd * inv[:, None], axis=0)
+        inside = (raw > lo) & (raw < hi)
+        ct_raw = jnp.where(inside, ct_xt, 0.0)
+        ct_lo = jnp.sum(jnp.where(raw <= lo, ct_xt, 0.0))
+        ct_hi = jnp.sum(jnp.where(raw >= hi, ct_xt, 0.0))
+        ct_c = jnp.sum(gd, axis=1) * inv
+        ct_c = ct_c + jnp.where(c == lo, ct_lo, 0.0) + jnp.where(c == hi, ct_hi, 0.0)
+        active = jnp.abs(w) > 1.0 / big
+        # inv = 1/|σ|: ∂y/∂σ = g d² inv sign(σ)
+        ct_w = jnp.where(active, jnp.sum(gd * d, axis=1) * inv * jnp.sign(w), 0.0)
+        ct_cs.append(ct_c)
+        ct_ws.append(ct_w)
+        ct_scales.append(jnp.sum(ct_raw * xs[i]))
+        ct_xs.append(ct_raw * scales[i])
+    return tuple(ct_cs), tuple(ct_ws), ct_rules, tuple(ct_scales), tuple(ct_xs)
+
+
+_centre_average_packed.defvjp(_cap_fwd, _cap_bwd)
+
+
 class SplitFuzzy(NamedTuple):
     """Two-input :class:`~suspjax.controllers.fuzzy.FuzzyParams` split into their entries
     (tuples of scalars, or of ``(B,)`` arrays with one set per road): what the
@@ -277,6 +351,36 @@ def split_fuzzy(params) -> SplitFuzzy:
     )
 
 
+class PackedFuzzy(NamedTuple):
+    """Two-input fuzzy params with the shared entries kept as arrays (``centres``,
+    ``widths``: one ``(n_i,)`` per input; ``rules``: ``(n_1, n_2)``; see
+    :func:`_centre_average_packed`)."""
+
+    centres: tuple
+    widths: tuple
+    rules: Any
+    scaling: tuple
+    output_gain: Any
+
+
+def pack_fuzzy(params):
+    """:class:`PackedFuzzy` of shared two-input params; :func:`split_fuzzy` of per-road ones."""
+    if jnp.ndim(params.rule_outputs) != 2:
+        return split_fuzzy(params)
+    return PackedFuzzy(
+        tuple(params.centres[:2]),
+        tuple(params.widths[:2]),
+        params.rule_outputs,
+        (params.input_scaling[0], params.input_scaling[1]),
+        params.output_gain,
+    )
+
+
+def _split_packed(params: PackedFuzzy) -> SplitFuzzy:
+    cs, ws, rules = _unpack(params.centres, params.widths, params.rules)
+    return SplitFuzzy(cs, ws, rules, params.scaling, params.output_gain)
+
+
 def centre_average(
     params, inputs: Sequence, *, saturate_inputs: bool = True, custom_gradient: bool = True
 ):
@@ -290,6 +394,11 @@ def centre_average(
     ``∂y/∂log μ_j = p_j (t_j − y)`` form, shared terms computed once); otherwise by JAX.
     Both give the same gradient (tested); docs/PERFORMANCE.md measures the difference.
     """
+    if isinstance(params, PackedFuzzy):
+        xs = tuple(jnp.asarray(x, jnp.result_type(*inputs)) for x in inputs)
+        return _centre_average_packed(
+            params.centres, params.widths, params.rules, params.scaling, xs
+        )
     if isinstance(params, SplitFuzzy):
         n_sets = tuple(len(c) for c in params.centres)
     else:
@@ -346,6 +455,7 @@ def fuzzy_controller(
     saturate_inputs: bool = True,
     custom_gradient: bool = True,
     stack_corners: bool | str = "auto",
+    pack_params: bool | str = "auto",
 ) -> FastController:
     """The batched twin of :func:`suspjax.controllers.fuzzy.fuzzy_controller` (same arguments;
     ``custom_gradient`` as in :func:`centre_average`).
@@ -354,6 +464,14 @@ def fuzzy_controller(
     instead of one per corner — half the operations per step, which matters where the step
     is bound by the number of kernels, not their width (small batches, and their gradient;
     docs/PERFORMANCE.md). ``"auto"``: for batches of at most :data:`STACK_BELOW` roads.
+
+    ``pack_params``: keep the shared rule table, centres and widths as arrays inside the
+    loop (:class:`PackedFuzzy`), so reverse mode reduces their per-step cotangents in a few
+    2-D kernels instead of one per entry (docs/PERFORMANCE.md, attempt 37: the gradient at
+    16 roads 15–30 % faster, the tuning step's compile ≈ 25 % shorter, but the gradient at
+    1024 roads 2.3× slower); ``"auto"`` (default): packed where the corners are stacked
+    (small batches), split into scalars (:class:`SplitFuzzy`) otherwise; ``False``: always
+    split (the previous behaviour).
 
     One inference per corner with the shared :class:`~suspjax.controllers.fuzzy.FuzzyParams`;
     ``u = −G y`` with ``sign="thesis"`` (the default), ``+G y`` with ``"spec"``.
@@ -368,6 +486,8 @@ def fuzzy_controller(
     if sign not in SIGNS:
         raise ValueError(f"sign={sign!r} is not one of {SIGNS}")
     check_stack(stack_corners)
+    if pack_params not in (True, False, "auto"):
+        raise ValueError(f"pack_params={pack_params!r} is not one of True, False, 'auto'")
     factor = -1.0 if sign == "thesis" else 1.0
 
     def apply(params, observation, state):
@@ -376,6 +496,10 @@ def fuzzy_controller(
         stack = stack_corners is True or (
             stack_corners == "auto" and len(batch) == 1 and batch[0] <= STACK_BELOW
         )
+        if isinstance(params, PackedFuzzy) and not (
+            pack_params is True or (stack and n > 1)
+        ):  # "auto" on a large batch: the scalar split (slicing is hoisted out of the loop)
+            params = _split_packed(params)
         if stack and n > 1 and jnp.ndim(params.output_gain) == 0:
             # One inference over (n_corners B,): half the ops (and the compile) of one per corner.
             x = [jnp.concatenate(observation[name]) for name in inputs]
@@ -395,7 +519,8 @@ def fuzzy_controller(
         return tuple(forces), state
 
     split = len(inputs) == 2 and saturate_inputs and custom_gradient
-    return FastController(_memoryless_init, apply, split_fuzzy if split else None)
+    prepare = (pack_fuzzy if pack_params else split_fuzzy) if split else None
+    return FastController(_memoryless_init, apply, prepare)
 
 
 def dead_corner(controller: FastController, corner: int) -> FastController:

@@ -25,6 +25,7 @@ float64 against the per-road simulator, metrics and cost).
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Any, NamedTuple
 
 import jax
@@ -302,6 +303,38 @@ def _ct_fence_bwd(one, ct):
 _ct_fence.defvjp(_ct_fence_fwd, _ct_fence_bwd)
 
 
+@partial(jax.custom_vjp, nondiff_argnums=(0,))
+def _recomputed(fn, consts, carry, xs):
+    return fn(carry, xs, *consts)
+
+
+def _recomputed_fwd(fn, consts, carry, xs):
+    return fn(carry, xs, *consts), (consts, carry, xs)
+
+
+def _recomputed_bwd(fn, res, ct):
+    consts, carry, xs = res
+    _, vjp = jax.vjp(lambda c, x, k: fn(c, x, *k), carry, xs, consts)
+    ct_carry, ct_xs, ct_consts = vjp(ct)
+    return ct_consts, ct_carry, ct_xs
+
+
+_recomputed.defvjp(_recomputed_fwd, _recomputed_bwd)
+
+
+def _primal_forward(step):
+    """``step`` stored as ``jax.checkpoint`` stores it (the carry), but whose forward in
+    reverse mode is the plain primal: under ``jax.checkpoint`` the forward pass runs the
+    JVP-traced step, i.e. the custom-VJP rules' forward forms (the fuzzy inference's
+    residual form), ≈ 1.7× the forward's operations (attempt 35)."""
+
+    def wrapped(carry, xs):
+        fn, consts = jax.closure_convert(step, carry, xs)
+        return _recomputed(fn, tuple(consts), carry, xs)
+
+    return wrapped
+
+
 def _skip_steps(skip, dt, n_steps, what):
     k0 = int(round(float(skip) / float(dt)))
     if k0 < 0 or k0 >= n_steps:
@@ -455,13 +488,20 @@ def _simulate_block(
         def derivative(s, r):
             return model.derivative(vehicle, s, command, r, fz, aux)
 
-        new_state = rk4(derivative, state, dt, r0, r_half, r1, fence=fz, ct_fence=cz)
+        if model.step is not None:  # the plant's hand-derived adjoint (attempt 34)
+            new_state = model.step(
+                one if use_fence else None, vehicle, state, command, (r0, r_half, r1), dt
+            )
+        else:
+            new_state = rk4(derivative, state, dt, r0, r_half, r1, fence=fz, ct_fence=cz)
         ys = {name: sig[name] for name in outputs}
         return (new_state, ctrl_state, command, new_wk, acc, first_bad), ys
 
     step_fn = step
     if checkpoint in ("step", "both"):
         step_fn = jax.checkpoint(step, prevent_cse=False)
+    elif checkpoint == "adjoint":
+        step_fn = _primal_forward(step)
 
     def run_steps(carry, start, length):
         seg = jax.lax.dynamic_slice_in_dim(roads, 2 * start, 2 * length + 1, axis=1)
@@ -606,7 +646,11 @@ def simulate(
             (the step is recomputed in the backward pass), ``"chunk"`` only each chunk's
             first carry (the chunk is recomputed, storing its steps), ``"both"`` (chunk
             boundaries, then per step: the least memory, one more forward), ``None``
-            every intermediate of every step.
+            every intermediate of every step, ``"adjoint"`` as ``"step"`` but the forward
+            pass in reverse mode runs the plain primal step, not its JVP-traced form (whose
+            custom-VJP rules compute their residuals: 1.7× the forward's operations), and the
+            backward applies ``jax.vjp`` of the recomputed step (docs/PERFORMANCE.md,
+            attempt 35).
         unroll: inner-scan unroll factor.
         fence: compute each shared intermediate of the step once (see below).
         stack_corners: filter the corners' accelerations (ISO 2631 Wk) as one

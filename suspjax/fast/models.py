@@ -16,6 +16,7 @@ over the corners (left, right on the front axle).
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import Any, NamedTuple
 
 import jax
@@ -46,6 +47,10 @@ class FastModel(NamedTuple):
         static_tire_load: ``params -> tuple`` of the static tire load per corner, N.
         prepare: ``(params, state, fence) -> aux``, once per step before the RK4 stages
             (the front axle's ``sin``/``cos`` of the step's roll angle), or ``None``.
+        step: ``(params, state, command, roads, dt, one) -> new state``, one RK4 step with a
+            hand-derived adjoint (``roads``: the road at ``t``, ``t + dt/2``, ``t + dt``;
+            ``one``: the runtime 1 of the fences, or ``None``), or ``None`` (the core then
+            uses :func:`rk4` and autodiff).
     """
 
     name: str
@@ -56,6 +61,7 @@ class FastModel(NamedTuple):
     signals: Callable
     static_tire_load: Callable
     prepare: Callable
+    step: Callable | None = None
 
     @property
     def n_corners(self) -> int:
@@ -104,6 +110,7 @@ def front_axle(
     force_limit: str | None = None,
     actuator_lag: bool = False,
     trig: str = "poly",
+    adjoint: bool = False,
 ) -> FastModel:
     """The batched front axle (SPEC §3.2), the options of :func:`suspjax.front_axle`.
 
@@ -117,8 +124,17 @@ def front_axle(
             increment ``δ = φ_stage − φ_step`` (terms to ``δ⁷``: exact to float64 rounding
             for ``|δ| < 0.1`` rad, i.e. roll rates below 100 rad/s at ``dt = 1e-3``; fewer
             flops, but measured slower); ``"xla"`` — ``jnp.sin``/``jnp.cos``.
+        adjoint: give the model a ``step`` whose reverse mode is the hand-derived adjoint of
+            RK4 over the plant (docs/PERFORMANCE.md, attempt 34) instead of autodiff; only
+            for the default options (nonlinear, no lift-off, limit or lag, ``trig="poly"``
+            or ``"xla"``) and with the vehicle's parameters held fixed (not tuned).
     """
     _check_options(force_limit, trig)
+    if adjoint and (linear or tire_liftoff or force_limit or actuator_lag or trig == "increment"):
+        raise ValueError(
+            "adjoint=True supports only the default front axle (linear=False, "
+            "tire_liftoff=False, force_limit=None, actuator_lag=False, trig 'poly' or 'xla')"
+        )
 
     def static_tire_load(p):
         track = p.half_track_left + p.half_track_right
@@ -187,7 +203,7 @@ def front_axle(
         acc_ul = (ft_l - f_l) / p.unsprung_mass_left
         acc_ur = (ft_r - f_r) / p.unsprung_mass_right
         d = (vz, vphi, vul, vur, acc_z, acc_phi, acc_ul, acc_ur)
-        kin = (zsl, zsr, vsl, vsr, s, c)
+        kin = (zsl, zsr, vsl, vsr, s, c, moment)
         return d, (ft_l, ft_r), kin
 
     def derivative(p, state, command, road, fence=None, aux=None):
@@ -201,7 +217,7 @@ def front_axle(
 
     def signals(p, state, command, road, fence=None, aux=None):
         force = applied(p, state, command)
-        d, tire_load, (zsl, zsr, vsl, vsr, s, c) = rhs(p, state, force, road, fence, aux)
+        d, tire_load, (zsl, zsr, vsl, vsr, s, c, _) = rhs(p, state, force, road, fence, aux)
         a, b = p.half_track_left, p.half_track_right
         _, _, zul, zur, _, vphi, vul, vur = state[:8]
         acc_z, acc_phi = d[4], d[5]
@@ -239,7 +255,131 @@ def front_axle(
         signals,
         static_tire_load,
         prepare,
+        _adjoint_step(rhs) if adjoint else None,
     )
+
+
+def _fencer(one):
+    if one is None:
+        return None
+    return lambda values: tuple(v / one for v in values)
+
+
+def _adjoint_step(rhs):
+    """One RK4 step of the front axle whose VJP is written by hand (attempt 34).
+
+    The stage's right-hand side is linear in the state, force and road except through
+    ``sin φ``, ``cos φ``: per stage the adjoint needs only ``s``, ``c``, ``v_φ`` and the roll
+    moment (saved by the forward rule), and the stage cotangents are fenced like the forward.
+    The vehicle's parameters are treated as constants: a perturbed (tuned) vehicle is refused.
+    """
+
+    def run(one, p, state, command, roads, dt, keep):
+        fence = _fencer(one)
+        half = 0.5 * dt
+        saved = []
+
+        def f(s, r):
+            d, _, kin = rhs(p, s, command, r, fence)
+            if keep:
+                saved.append((kin[4], kin[5], s[5], kin[6]))
+            return d if fence is None else fence(d)
+
+        def shift(k, h):
+            return tuple(x + h * kx for x, kx in zip(state, k, strict=True))
+
+        k1 = f(state, roads[0])
+        k2 = f(shift(k1, half), roads[1])
+        k3 = f(shift(k2, half), roads[1])
+        k4 = f(shift(k3, dt), roads[2])
+        sixth = dt / 6.0
+        new = tuple(
+            x + sixth * (a + 2.0 * b + 2.0 * c + d)
+            for x, a, b, c, d in zip(state, k1, k2, k3, k4, strict=True)
+        )
+        return new, saved
+
+    def stage_vjp(p, res, g):
+        """Cotangents of (state, force, road) of one stage from that of its derivative ``g``."""
+        s, c, vphi, moment = res
+        a, b = p.half_track_left, p.half_track_right
+        g_acc_z = g[4] / p.sprung_mass
+        g_acc_phi = g[5] / p.roll_inertia
+        g_moment = g_acc_phi * c
+        g_ul, g_ur = g[6] / p.unsprung_mass_left, g[7] / p.unsprung_mass_right
+        g_fl = g_acc_z + a * g_moment - g_ul
+        g_fr = g_acc_z - b * g_moment - g_ur
+        # f = -k (zs - zu) - c (vs - vu) + u; ft = -kt (zu - r)
+        g_zsl, g_zsr = -p.spring_stiffness_left * g_fl, -p.spring_stiffness_right * g_fr
+        g_vsl, g_vsr = -p.damping_left * g_fl, -p.damping_right * g_fr
+        g_s = a * g_zsl - b * g_zsr
+        g_cv = a * g_vsl - b * g_vsr
+        g_c = g_acc_phi * moment + vphi * g_cv
+        g_state = (
+            g_zsl + g_zsr,
+            c * g_s - s * g_c,
+            -g_zsl - p.tire_stiffness_left * g_ul,
+            -g_zsr - p.tire_stiffness_right * g_ur,
+            g_vsl + g_vsr + g[0],
+            c * g_cv + g[1],
+            -g_vsl + g[2],
+            -g_vsr + g[3],
+        )
+        g_road = (p.tire_stiffness_left * g_ul, p.tire_stiffness_right * g_ur)
+        return g_state, (g_fl, g_fr), g_road
+
+    @partial(jax.custom_vjp, nondiff_argnums=(5,))
+    def step(one, p, state, command, roads, dt):
+        return run(one, p, state, command, roads, dt, keep=False)[0]
+
+    def fwd(one, p, state, command, roads, dt):
+        for leaf in jax.tree_util.tree_leaves(p):
+            if leaf.perturbed:
+                raise ValueError(
+                    "front_axle(adjoint=True) holds the vehicle's parameters fixed; "
+                    "tune them with adjoint=False"
+                )
+        value = lambda x: jax.tree_util.tree_map(lambda v: v.value, x)  # noqa: E731
+        one, p, state, command, roads = map(value, (one, p, state, command, roads))
+        new, saved = run(one, p, state, command, roads, dt, keep=True)
+        return new, (one, p, saved)
+
+    def bwd(dt, res, g):
+        one, p, saved = res
+        like = saved[0][0]
+        g = tuple(
+            jnp.zeros_like(like) if isinstance(x, jax.custom_derivatives.SymbolicZero) else x
+            for x in g
+        )
+        fence = _fencer(one) or (lambda values: tuple(values))
+        half, sixth = 0.5 * dt, dt / 6.0
+        weights = (sixth, 2.0 * sixth, 2.0 * sixth, sixth)
+        g_state = list(g)
+        g_force = [0.0, 0.0]
+        g_roads = [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]
+        feed = None  # the cotangent the next-later stage sends to this stage's derivative
+        for i, shift_h, road_i in ((3, dt, 2), (2, half, 1), (1, half, 1), (0, 0.0, 0)):
+            g_k = tuple(weights[i] * x for x in g)
+            if feed is not None:
+                g_k = tuple(k + x for k, x in zip(g_k, feed, strict=True))
+            gs, gf, gr = stage_vjp(p, saved[i], g_k)
+            gs = fence(gs)
+            g_state = [x + y for x, y in zip(g_state, gs, strict=True)]
+            g_force = [x + y for x, y in zip(g_force, gf, strict=True)]
+            g_roads[road_i] = [x + y for x, y in zip(g_roads[road_i], gr, strict=True)]
+            feed = tuple(shift_h * x for x in gs)
+        zeros = lambda x: jax.tree_util.tree_map(jnp.zeros_like, x)  # noqa: E731
+        g_roads = tuple(tuple(jnp.broadcast_to(x, like.shape) for x in r) for r in g_roads)
+        return (
+            None if one is None else jnp.zeros_like(one),
+            zeros(p),
+            tuple(g_state),
+            tuple(g_force),
+            g_roads,
+        )
+
+    step.defvjp(fwd, bwd, symbolic_zeros=True)
+    return step
 
 
 def quarter_car(
