@@ -50,20 +50,23 @@ class Divergence(NamedTuple):
     scenario: str
     road: int
     time: float
-    body_displacement: list[float]
     #: The last healthy sample of the state-like signals, name -> per-corner values
     #: (see :data:`DIVERGENCE_SIGNALS`).
-    last_sample: dict | None = None
+    last_sample: dict
+
+    @property
+    def body_displacement(self) -> list[float]:
+        """Body corner displacements just before the divergence, m."""
+        return self.last_sample["body_displacement"]
 
     def message(self) -> str:
         def values(xs):
             return "[" + ", ".join(f"{x:.3g}" for x in xs) + "]"
 
-        sample = self.last_sample or {"body_displacement": self.body_displacement}
         state = ", ".join(
-            f"{name} {values(sample[name])} {DIVERGENCE_SIGNALS[name]}"
+            f"{name} {values(self.last_sample[name])} {DIVERGENCE_SIGNALS[name]}"
             for name in DIVERGENCE_SIGNALS
-            if name in sample
+            if name in self.last_sample
         )
         return (
             f"controller {self.controller!r} diverged on scenario {self.scenario!r} "
@@ -142,7 +145,6 @@ def evaluate(
         time = np.asarray(result.time[0])
         diverged = np.asarray(result.diverged)
         steps = np.asarray(result.divergence_step)
-        body = np.asarray(result.outputs["body_displacement"])
         per_scenario = {}
         for k, scenario in enumerate(scenarios):
             lo, hi = bounds[k], bounds[k + 1]
@@ -151,13 +153,12 @@ def evaluate(
                 i = int(bad[0]) + lo
                 step = int(steps[i])
                 last = max(step - 1, 0)
-                state = [float(x) for x in body[i, last]]
                 sample = {
                     name: [float(x) for x in np.asarray(result.outputs[name][i, last])]
                     for name in DIVERGENCE_SIGNALS
                     if name in result.outputs
                 }
-                div = Divergence(built.name, scenario.name, i - lo, step * dt, state, sample)
+                div = Divergence(built.name, scenario.name, i - lo, step * dt, sample)
                 divergences.append(div)
                 per_scenario[scenario.name] = {
                     "diverged": True,

@@ -74,20 +74,17 @@ def put_batch(tree, mesh: Mesh, *, axis: str = BATCH_AXIS):
     Works with several processes: every process passes the same full array and each of
     its devices receives its own slice.
     """
-    sharding = batch_sharding(mesh, axis=axis)
-
-    def put(x):
-        if jax.process_count() == 1:
-            return jax.device_put(x, sharding)
-        host = np.asarray(x)
-        return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
-
-    return jax.tree_util.tree_map(put, tree)
+    return _put(tree, batch_sharding(mesh, axis=axis))
 
 
 def put_replicated(tree, mesh: Mesh):
     """Lay out every leaf of ``tree`` whole on every device of ``mesh``."""
-    sharding = replicated(mesh)
+    return _put(tree, replicated(mesh))
+
+
+def _put(tree, sharding):
+    """Every leaf laid out by ``sharding``; with several processes each builds its own
+    devices' pieces from the (identical) full host array."""
 
     def put(x):
         if jax.process_count() == 1:

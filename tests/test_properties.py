@@ -40,7 +40,7 @@ positive = st.floats(
     min_value=5e-324, max_value=BIG, allow_nan=False, allow_infinity=False, allow_subnormal=True
 )
 # Extremes and subnormals are drawn often, not only by luck.
-special = st.sampled_from([0.0, -0.0, 5e-324, -5e-324, 2.2e-308, 1e-300, 1e300 / 1e200, -BIG, BIG])
+special = st.sampled_from([0.0, -0.0, 5e-324, -5e-324, 2.2e-308, 1e-300, 1.0, -BIG, BIG])
 any_finite = st.one_of(special, finite)
 any_positive = st.one_of(st.sampled_from([5e-324, 2.2e-308, 1e-300, 1.0, BIG]), positive)
 
@@ -144,19 +144,16 @@ def test_iso8608_roads_are_finite(road_class, speed, seed, tracks, correlation, 
 
 
 @pytest.fixture(scope="module")
-def deterministic_grad():
-    """Gradients of the deterministic roads' heights w.r.t. their float parameters."""
+def bump_grad():
+    """Gradient of a bump's heights (summed) w.r.t. height, start, speed and length."""
 
-    def total(fn, **static):
-        def f(*args):
-            names = ("height", "start", "speed", "length")[: len(args)]
-            return jnp.sum(fn(T, **dict(zip(names, args, strict=True)), **static))
+    def total(height, start, speed, length):
+        road = road_lib.bump(
+            T, height=height, start=start, speed=speed, length=length, side="both", n_wheels=2
+        )
+        return jnp.sum(road)
 
-        return f
-
-    return {
-        "bump": jax.grad(total(road_lib.bump, side="both", n_wheels=2), argnums=(0, 1, 2, 3)),
-    }
+    return jax.grad(total, argnums=(0, 1, 2, 3))
 
 
 @SETTINGS
@@ -201,8 +198,8 @@ def test_deterministic_roads_are_finite(
     speed=st.floats(0.1, 100.0),
     length=st.floats(1e-3, 20.0),
 )
-def test_bump_gradient_is_finite(deterministic_grad, height, start, speed, length):
-    grads = deterministic_grad["bump"](height, start, speed, length)
+def test_bump_gradient_is_finite(bump_grad, height, start, speed, length):
+    grads = bump_grad(height, start, speed, length)
     assert _all_finite(grads)
 
 
