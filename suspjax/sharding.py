@@ -17,7 +17,13 @@ same full (deterministic) batch — roads drawn from the same keys — and
 (``jax.make_array_from_callback``); :func:`to_host` gathers results everywhere.
 
 A batch that does not divide by the number of devices is padded (by repeating its last
-entry) and the padding is dropped from the results.
+entry) and the padding is dropped from the results on the host: slicing the padded global
+array on the devices (``y[:n]``) cannot leave it evenly split, so XLA compiles that slice as a
+program with an all-reduce or all-gather across the devices — communication the sweep never
+needs. It was the only collective in the sharded benchmark's programs, where an XLA CPU
+collective once timed out (``rendezvous.cc: Termination timeout``, one device thread never
+arrived; the B = 1 row pads 1 road to 2). The programs compiled here have no collective
+(tested; with several processes, :func:`to_host`'s gather is one, by design).
 """
 
 from __future__ import annotations
@@ -96,12 +102,21 @@ def _put(tree, sharding):
 
 
 def to_host(tree):
-    """Every leaf as a numpy array holding the whole (global) value, on every process."""
-    if jax.process_count() == 1:
-        return jax.tree_util.tree_map(np.asarray, tree)
-    from jax.experimental import multihost_utils
+    """Every leaf as a numpy array holding the whole (global) value, on every process.
 
-    return multihost_utils.process_allgather(tree, tiled=True)
+    One process: each device's slice is copied to the host (no compiled program, no
+    collective). Several processes: arrays split over other processes' devices are gathered
+    (``multihost_utils.process_allgather``); numpy leaves (already whole) pass through.
+    """
+
+    def gather(x):
+        if isinstance(x, np.ndarray) or getattr(x, "is_fully_addressable", True):
+            return np.asarray(x)
+        from jax.experimental import multihost_utils
+
+        return multihost_utils.process_allgather(x, tiled=True)
+
+    return jax.tree_util.tree_map(gather, tree)
 
 
 def sharded(
@@ -116,8 +131,11 @@ def sharded(
     ``fn(*batched, *shared)``: the first ``n_batched`` positional arguments are pytrees whose
     leaves share one leading batch axis (split over the devices), the others are replicated.
     Every output leaf must have that leading batch axis (per-road metrics, costs ...); a
-    scalar summary (a batch mean) belongs outside. The returned callable pads the batch to a
-    multiple of the device count, runs, and drops the padding. Compiled once per shape.
+    scalar summary (a batch mean) belongs outside, on the host (:func:`to_host` first: a
+    reduction over the split axis on the devices is an all-reduce). The returned callable
+    pads the batch to a multiple of the device count and runs; its results are global arrays
+    split over the devices when the batch divides, else numpy arrays with the padding dropped
+    on the host (module docstring: why not on the devices). Compiled once per shape.
     """
     mesh = batch_mesh() if mesh is None else mesh
     batch_spec = batch_sharding(mesh, axis=axis)
@@ -150,7 +168,8 @@ def sharded(
         out = jitted_cache[key](*put_batch(batched, mesh, axis=axis), *put_replicated(shared, mesh))
         if size == n:
             return out
-        return jax.tree_util.tree_map(lambda y: y[:n], out)
+        # Not out[:n] on the devices: that slice compiles to an all-reduce / all-gather.
+        return jax.tree_util.tree_map(lambda y: y[:n], to_host(out))
 
     return call
 

@@ -1,7 +1,10 @@
 """suspjax.sharding: the batch axis split over devices gives results identical to one device.
 
 Several host CPU devices need ``XLA_FLAGS=--xla_force_host_platform_device_count`` set before
-JAX starts, so that check runs in a subprocess; the in-process tests use what is there.
+JAX starts, so that check runs in a subprocess; the in-process tests use what is there. The
+subprocess also dumps every program XLA compiles (``--xla_dump_to``) and checks none has a
+collective: the sharded runs need no communication, and a collective on host CPU devices can
+stall (``rendezvous.cc: Termination timeout``), as dropping the padding on the devices did.
 """
 
 from __future__ import annotations
@@ -25,13 +28,17 @@ SCRIPT = textwrap.dedent(
     """
     import dataclasses
     import json
+    import pathlib
+    import sys
     import jax
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp
     import numpy as np
     from suspjax import fast, sharding
     from suspjax.controllers import fuzzy
-    from suspjax.models import front_axle
+    from suspjax.controllers.skyhook import SkyhookParams
+    from suspjax.cost import CostReferences, CostSpec, CostWeights
+    from suspjax.models import front_axle, quarter_car
 
     vehicle = front_axle().default_params()
     roads = 0.02 * jax.random.normal(jax.random.PRNGKey(0), (10, 201, 2))  # 10: pads to 12
@@ -52,25 +59,55 @@ SCRIPT = textwrap.dedent(
     a = sharding.to_host(one(roads, gains))
     b = sharding.to_host(every(roads, gains))
     c = jax.device_get(jax.jit(run)(roads, gains))
+
+    # a sweep of 3 roads x 2 gains: 6 (road, set) pairs, padded to 8
+    spec = CostSpec(CostWeights(), CostReferences(0.5, 0.05, 0.01), skip=0.02)
+    sweeps = [
+        fast.sweep(fast.quarter_car(), quarter_car().default_params(), fast.skyhook(),
+                   SkyhookParams(jnp.asarray([500.0, 2500.0])),
+                   0.01 * jax.random.normal(jax.random.PRNGKey(1), (3, 101, 1)), 1e-3, spec,
+                   mesh=mesh)
+        for mesh in (sharding.batch_mesh(jax.devices()[:1]), None)
+    ]
+
+    ops = ("all-reduce", "all-gather", "collective-permute", "all-to-all", "reduce-scatter")
+    with_collectives, on_every_device = [], 0
+    for path in sorted(pathlib.Path(sys.argv[1]).glob("*after_optimizations.txt")):
+        text = path.read_text()
+        on_every_device += "num_partitions=4" in text
+        if any(f" {op}(" in text or f" {op}-start(" in text for op in ops):
+            with_collectives.append(path.name)
     print(json.dumps({
         "devices": len(jax.devices()),
         "platform": jax.devices()[0].platform,
         "identical_to_one_device": all(np.array_equal(a[k], b[k]) for k in a),
         "identical_to_plain_jit": all(np.array_equal(c[k], b[k]) for k in a),
         "n": int(b["rms_body_acc_left"].shape[0]),
+        "sweep_identical_to_one_device": bool(
+            np.array_equal(sweeps[0].cost, sweeps[1].cost)
+            and np.array_equal(sweeps[0].diverged, sweeps[1].diverged)
+        ),
+        "sharded_programs_seen": on_every_device > 0,
+        "programs_with_collectives": with_collectives,
     }))
     """
 )
 
 
-def test_four_host_devices_give_identical_results():
+def test_four_host_devices_give_identical_results_and_compile_no_collective(tmp_path):
     env = dict(os.environ)
     env["XLA_FLAGS"] = (
-        env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4"
+        env.get("XLA_FLAGS", "")
+        + " --xla_force_host_platform_device_count=4"
+        + f" --xla_dump_to={tmp_path} --xla_dump_hlo_as_text --xla_dump_hlo_pass_re=^$"
     ).strip()
     env["JAX_PLATFORMS"] = "cpu"
     out = subprocess.run(
-        [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", SCRIPT, str(tmp_path)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert out.returncode == 0, out.stderr[-3000:]
     report = json.loads(out.stdout.strip().splitlines()[-1])
@@ -80,6 +117,9 @@ def test_four_host_devices_give_identical_results():
         "identical_to_one_device": True,
         "identical_to_plain_jit": True,
         "n": 10,
+        "sweep_identical_to_one_device": True,
+        "sharded_programs_seen": True,
+        "programs_with_collectives": [],
     }
 
 
