@@ -3,7 +3,8 @@
 Import this module *before* JAX: :func:`setup` sets ``XLA_FLAGS`` for this process only:
 with ``--flag``, the internal ``--xla_cpu_use_fusion_emitters=false`` (not used by default:
 docs/PERFORMANCE.md measures that it no longer helps the batched core), and with
-``devices`` the number of host CPU devices.
+``devices`` the number of host CPU devices; ``--cpu-threads N`` sizes XLA's CPU thread pool
+(:func:`suspjax.runtime.limit_cpu_threads`; default: every CPU).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ _STATE: dict = {}
 
 
 def setup(argv=None, *, devices: int | None = None) -> dict:
-    """Parse ``--flag`` / ``--quick`` from ``argv`` and set ``XLA_FLAGS`` (before JAX)."""
+    """Parse ``--flag`` / ``--quick`` / ``--cpu-threads N`` from ``argv``, set ``XLA_FLAGS``
+    and the CPU thread pool (before JAX)."""
     argv = sys.argv[1:] if argv is None else argv
     if _STATE:  # already set up in this process (a benchmark importing another)
         return dict(_STATE)
@@ -36,10 +38,27 @@ def setup(argv=None, *, devices: int | None = None) -> dict:
     os.environ["XLA_FLAGS"] = " ".join(flags)
     if "jax" in sys.modules:
         raise RuntimeError("benchmarks._common.setup must run before JAX is imported")
+    threads = None
+    if "--cpu-threads" in argv:
+        # XLA's CPU pool is sized when JAX starts: limit it now (suspjax.runtime)
+        from suspjax.runtime import limit_cpu_threads
+
+        threads = limit_cpu_threads(int(argv[argv.index("--cpu-threads") + 1]))
     _STATE.update(
-        {"xla_flag": use_flag, "quick": "--quick" in argv, "xla_flags": os.environ["XLA_FLAGS"]}
+        {
+            "xla_flag": use_flag,
+            "quick": "--quick" in argv,
+            "xla_flags": os.environ["XLA_FLAGS"],
+            "cpu_threads": threads,
+        }
     )
     return dict(_STATE)
+
+
+def threads_suffix() -> str:
+    """``"_1thread"`` (etc.) for result files of a ``--cpu-threads`` run, else ``""``."""
+    threads = _STATE.get("cpu_threads")
+    return f"_{threads}thread" if threads else ""
 
 
 def machine() -> dict:
@@ -64,6 +83,7 @@ def machine() -> dict:
         "backend": jax.default_backend(),
         "devices": [str(d) for d in jax.devices()],
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "cpu_threads": _STATE.get("cpu_threads"),
     }
 
 

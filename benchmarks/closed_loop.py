@@ -10,14 +10,14 @@ dt = 1e-3, 5 s roads, float32, every metric accumulated. Rows:
 * attempts at B = 1024 (and 8192): each change of docs/PERFORMANCE.md switched off or on;
 * ``--devices N`` runs the batch sharded over N host devices (one per core) instead.
 
-    python benchmarks/closed_loop.py [--quick] [--flag] [--devices N] [--tag NAME]
+    python benchmarks/closed_loop.py [--quick] [--flag] [--devices N] [--cpu-threads N] [--tag NAME]
 """
 
 from __future__ import annotations
 
 import sys
 
-from _common import setup  # noqa: I001  (must run before JAX)
+from _common import setup, threads_suffix  # noqa: I001  (must run before JAX)
 
 ARGS = sys.argv[1:]
 DEVICES = int(ARGS[ARGS.index("--devices") + 1]) if "--devices" in ARGS else None
@@ -29,6 +29,7 @@ TAG = (
         "closed_loop"
         + ("_flag" if OPTS["xla_flag"] else "")
         + (f"_{DEVICES}dev" if DEVICES else "")
+        + threads_suffix()
     )
 )
 

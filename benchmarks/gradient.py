@@ -8,7 +8,7 @@ compile times, and XLA's temporary memory. Attempts vary the checkpoint mode and
 fuzzy backward; an interleaved section times the forward and the gradients alternately
 (minimum CPU s), and the tuning step's compile is measured for each gradient path.
 
-    python benchmarks/gradient.py [--quick] [--flag]
+    python benchmarks/gradient.py [--quick] [--flag] [--cpu-threads N]
 """
 
 from __future__ import annotations
@@ -23,7 +23,15 @@ OPTS = setup(sys.argv[1:])
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-from _common import block, compile_timed_cpu, machine, table, timed, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    block,
+    compile_timed_cpu,
+    machine,
+    table,
+    threads_suffix,
+    timed,
+    write_json,
+)
 
 from suspjax import fast, front_axle  # noqa: E402
 from suspjax.controllers import fuzzy  # noqa: E402
@@ -210,7 +218,7 @@ def main():
     for r in rows:
         r["grad_over_fast_forward"] = r["grad_cpu_s"] / fast_forward[r["B"]]
     write_json(
-        "gradient",
+        "gradient" + threads_suffix(),
         {
             "machine": machine(),
             "options": OPTS,

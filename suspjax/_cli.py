@@ -35,6 +35,44 @@ def run_main(main: Callable[[], int], debug: bool) -> int:
         return EXIT_INTERRUPTED
 
 
+CPU_THREADS_ENV = "SUSPJAX_CPU_THREADS"
+
+
+def add_cpu_threads_arg(parser) -> None:
+    """The ``--cpu-threads`` option of the entry points (see :func:`apply_cpu_threads`)."""
+    parser.add_argument(
+        "--cpu-threads",
+        default=os.environ.get(CPU_THREADS_ENV),
+        metavar="N",
+        help="threads XLA's CPU runtime runs each program on (default: every CPU; env "
+        f"{CPU_THREADS_ENV}); 1 is faster for this project's small batches on 2 cores "
+        "(docs/PERFORMANCE.md)",
+    )
+
+
+def apply_cpu_threads(value) -> None:
+    """Size XLA's CPU thread pool (:func:`suspjax.runtime.limit_cpu_threads`) when asked.
+
+    A value that is not a whole number >= 1, a platform without CPU affinity, or a JAX that
+    has already started (the pool is sized then) is a usage error naming ``--cpu-threads``.
+    """
+    if value is None or value == "":
+        return
+    from suspjax import runtime
+
+    allowed = "a whole number >= 1 (threads of XLA's CPU pool)"
+    try:
+        threads = int(str(value).strip())
+    except ValueError:
+        raise ConfigError("--cpu-threads", value, allowed) from None
+    if threads < 1:
+        raise ConfigError("--cpu-threads", value, allowed)
+    try:
+        runtime.limit_cpu_threads(threads)
+    except RuntimeError as err:
+        raise ConfigError("--cpu-threads", value, str(err)) from None
+
+
 def enable_dtype(dtype: str) -> None:
     """Switch JAX to 64-bit before any array is made, when the config asks for float64."""
     if dtype == "float64":

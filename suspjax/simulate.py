@@ -17,6 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from suspjax import _cli
 from suspjax._cli import EXIT_DIVERGED, enable_dtype, prepare_out_dir, run_main
 from suspjax.config import load_config, read_yaml
 from suspjax.io import save_figure, write_json
@@ -57,6 +58,7 @@ def parse_args(argv=None):
     parser.add_argument("config", help="YAML config (see docs/CONFIG.md)")
     parser.add_argument("--out", default=None, help="output folder (default: out/<config name>)")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    _cli.add_cpu_threads_arg(parser)
     return parser.parse_args(argv)
 
 
@@ -64,6 +66,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
 
     def body() -> int:
+        _cli.apply_cpu_threads(args.cpu_threads)
         data = read_yaml(args.config)
         cfg = load_config(data)
         enable_dtype(cfg["simulation"]["dtype"])

@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+from suspjax import _cli
 from suspjax._cli import EXIT_DIVERGED, enable_dtype, prepare_out_dir, run_main
 from suspjax.config import load_config, read_yaml
 from suspjax.io import save_figure, write_atomic, write_json
@@ -41,6 +42,7 @@ def parse_args(argv=None):
         "--resume", action="store_true", help="continue from the checkpoints in DIR/checkpoints"
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    _cli.add_cpu_threads_arg(parser)
     return parser.parse_args(argv)
 
 
@@ -210,6 +212,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
 
     def body() -> int:
+        _cli.apply_cpu_threads(args.cpu_threads)
         cfg = load_config(read_yaml(args.config))
         enable_dtype(cfg["simulation"]["dtype"])
         out = prepare_out_dir(args.out if args.out else Path("out") / Path(args.config).stem)

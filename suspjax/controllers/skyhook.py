@@ -21,7 +21,7 @@ class SkyhookParams(NamedTuple):
             or an array of shape ``(n_corners,)``.
     """
 
-    sky_damping: jnp.ndarray = jnp.asarray(2000.0)
+    sky_damping: jnp.ndarray | float = 2000.0
 
 
 def skyhook() -> Controller:

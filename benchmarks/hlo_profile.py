@@ -1,0 +1,195 @@
+"""Where the work of the tuning loss goes: kernels and elementwise operations per loop body.
+
+Compiles the forward and the value-and-gradient of the front-axle tuning loss (the thesis
+FLC, every group free; 16 roads × 3 s, as ``benchmarks/gradient.py``), then reads XLA's
+optimised HLO: for each ``while`` body (the time steps: forward, the gradient's forward and
+its backward) it counts the kernels one iteration launches (fusions, copies, ...) and the
+elementwise operations they execute (ops × elements, from the fused computations), and
+attributes both to the source line of each fusion's root (``metadata`` stack frames), so
+"the backward spends 8 k operations in the fuzzy inference" is a measurement, not a guess
+(docs/PERFORMANCE.md, run 6).
+
+    python benchmarks/hlo_profile.py [--roads 16] [--duration 3] [--top 12] [--split]
+           [--checkpoint step|adjoint|none] [--cpu-threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import re
+import sys
+import time
+
+from _common import setup  # noqa: I001
+
+OPTS = setup(sys.argv[1:])
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+# Shapes and ops that move or view data without arithmetic.
+_FREE = {
+    "parameter",
+    "constant",
+    "bitcast",
+    "broadcast",
+    "slice",
+    "tuple",
+    "get-tuple-element",
+    "reshape",
+    "iota",
+    "dynamic-slice",
+    "dynamic-update-slice",
+    "concatenate",
+    "copy",
+    "transpose",
+    "pad",
+    "convert",
+    "reverse",
+}
+_KERNELS = ("fusion", "copy", "concatenate", "dot", "reduce", "custom-call", "sort")
+
+
+def _elements(shape: str) -> int:
+    match = re.match(r"\w+\[([\d,]*)\]", shape)
+    n = 1
+    for d in filter(None, (match.group(1) if match else "").split(",")):
+        n *= int(d)
+    return n
+
+
+class Hlo:
+    """The computations, stack frames and while bodies of one optimised HLO module text."""
+
+    def __init__(self, text: str):
+        self.comps: dict[str, list[str]] = {}
+        files, funcs, self.locs, self.frames = {}, {}, {}, {}
+        section, current = None, None
+        for line in text.splitlines():
+            if line in ("FileNames", "FunctionNames", "FileLocations", "StackFrames"):
+                section = line
+                continue
+            if section:
+                m = re.match(r"(\d+) (.*)", line)
+                if not m:
+                    section = None
+                elif section == "FileNames":
+                    files[int(m.group(1))] = m.group(2).strip('"').split("/")[-1]
+                elif section == "FunctionNames":
+                    funcs[int(m.group(1))] = m.group(2).strip('"')
+                elif section == "FileLocations":
+                    f = re.search(r"file_name_id=(\d+) function_name_id=(\d+) line=(\d+)", line)
+                    self.locs[int(m.group(1))] = (
+                        f"{files[int(f.group(1))]}:{f.group(3)}",
+                        funcs[int(f.group(2))].split("<locals>.")[-1],
+                    )
+                else:
+                    f = re.search(r"file_location_id=(\d+)", line)
+                    self.frames[int(m.group(1))] = int(f.group(1))
+                if section:
+                    continue
+            if not line.startswith(" "):
+                m = re.match(r"^(ENTRY )?%?([\w.\-]+) .*\{$", line)
+                if m:
+                    current = m.group(2)
+                    self.comps[current] = []
+                    continue
+            if current is not None and line.startswith("  "):
+                self.comps[current].append(line)
+        self.bodies = sorted(
+            {
+                m.group(1)
+                for lines in self.comps.values()
+                for line in lines
+                if (m := re.search(r"while\(.*body=%?([\w.\-]+)", line))
+            },
+            key=lambda b: -len(self.comps[b]),
+        )
+
+    def work(self, comp: str) -> int:
+        total = 0
+        for line in self.comps.get(comp, []):
+            m = re.search(r"= (\S+) ([\w\-]+)\(", line)
+            if not m or m.group(2) in _FREE:
+                continue
+            if m.group(2) == "fusion":
+                total += self.work(re.search(r"calls=%?([\w.\-]+)", line).group(1))
+            else:
+                total += _elements(m.group(1))
+        return total
+
+    def profile(self, body: str):
+        kernels, ops = collections.Counter(), collections.Counter()
+        for line in self.comps[body]:
+            m = re.search(r"= (\S+) ([\w\-]+)\(", line)
+            if not m or m.group(2) not in _KERNELS:
+                continue
+            frame = re.search(r"stack_frame_id=(\d+)", line)
+            name = re.search(r'op_name="([^"]+)"', line)
+            where = (
+                self.locs.get(self.frames.get(int(frame.group(1))), ("?", ""))
+                if frame
+                else ("?", "")
+            )
+            key = (
+                "bwd" if name and "transpose" in name.group(1) else "fwd",
+                m.group(2) if m.group(2) != "fusion" else "",
+                f"{where[0]} {where[1]}",
+            )
+            kernels[key] += 1
+            if m.group(2) == "fusion":
+                ops[key] += self.work(re.search(r"calls=%?([\w.\-]+)", line).group(1))
+        return kernels, ops
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--roads", type=int, default=16)
+    parser.add_argument("--duration", type=float, default=3.0)
+    parser.add_argument("--top", type=int, default=12, help="source lines shown per body")
+    parser.add_argument("--split", action="store_true", help="split FLC parameters")
+    parser.add_argument("--checkpoint", default="step", choices=("step", "adjoint", "none"))
+    parser.add_argument("--cpu-threads", default=None)
+    args = parser.parse_args()
+    from gradient import TUNABLE, losses, roads
+
+    batch = roads(args.roads, args.duration)
+    loss = losses(
+        "fast",
+        pack_params=not args.split,
+        checkpoint=None if args.checkpoint == "none" else args.checkpoint,
+    )
+    raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
+    programs = {
+        "forward": lambda p, r: loss(p, r)[0],
+        "value and gradient": jax.value_and_grad(lambda p, r: loss(p, r)[0]),
+    }
+    for label, fn in programs.items():
+        t0 = time.process_time()
+        lowered = jax.jit(fn).lower(raw, batch)
+        t1 = time.process_time()
+        compiled = lowered.compile()
+        t2 = time.process_time()
+        cost = compiled.cost_analysis()
+        cost = cost[0] if isinstance(cost, list) else cost
+        hlo = Hlo(compiled.as_text())
+        print(
+            f"\n== {label}: lowering {t1 - t0:.2f} CPU s, XLA compile {t2 - t1:.2f} CPU s, "
+            f"XLA flops {cost.get('flops', 0):.0f} per pass"
+        )
+        for body in hlo.bodies:
+            kernels, ops = hlo.profile(body)
+            n_k, n_ops = sum(kernels.values()), sum(ops.values())
+            if n_k < 20:  # the chunk-level loops: a few kernels per 100 steps
+                continue
+            print(f"  loop body {body}: {n_k} kernels, {n_ops} elementwise ops per iteration")
+            for key, n in ops.most_common(args.top):
+                if n:
+                    print(f"    {n:7d} ops {kernels[key]:4d} kernels  {key[0]} {key[2]}")
+            copies = sum(v for k, v in kernels.items() if k[1] == "copy")
+            print(f"    ({copies} copies)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""suspjax.runtime.limit_cpu_threads and the entry points' --cpu-threads option."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from suspjax import runtime
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# In a fresh process: importing suspjax must not start JAX (else the pool is sized already);
+# after limit_cpu_threads(1) the calling thread keeps every CPU, some thread (the pool's) runs
+# on the one chosen CPU, a program still runs, and a second call is refused.
+SCRIPT = r"""
+import json, os, pathlib
+import suspjax, suspjax.tune, suspjax.simulate, suspjax.fast
+from suspjax import runtime
+started_on_import = runtime.backend_started()
+before = sorted(os.sched_getaffinity(0))
+used = runtime.limit_cpu_threads(1)
+import jax, jax.numpy as jnp
+value = float(jax.jit(lambda x: jnp.sum(x * x))(jnp.arange(4.0)))
+after = sorted(os.sched_getaffinity(0))
+masks = []
+for task in pathlib.Path("/proc/self/task").iterdir():
+    for line in (task / "status").read_text().splitlines():
+        if line.startswith("Cpus_allowed_list:"):
+            masks.append(line.split(":", 1)[1].strip())
+try:
+    runtime.limit_cpu_threads(1)
+    second = "accepted"
+except RuntimeError as err:
+    second = str(err)
+print(json.dumps(dict(started_on_import=started_on_import, before=before, after=after,
+                      used=used, value=value, masks=masks, second=second)))
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="CPU affinity is Linux-only")
+def test_limit_cpu_threads_in_a_fresh_process():
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    done = subprocess.run(
+        [sys.executable, "-c", SCRIPT], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["started_on_import"] is False
+    assert out["used"] == 1
+    assert out["after"] == out["before"]  # the caller keeps its CPUs
+    assert out["value"] == 14.0
+    chosen = str(out["before"][0])
+    assert chosen in out["masks"]  # the pool's threads run on the one CPU
+    assert "already started" in out["second"]
+
+
+def test_limit_cpu_threads_rejects_bad_values():
+    for bad in (0, -2, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="whole number >= 1"):
+            runtime.limit_cpu_threads(bad)
+
+
+@pytest.mark.parametrize("entry", ["suspjax.tune", "suspjax.simulate"])
+@pytest.mark.parametrize(
+    "value, allowed",
+    [("zero", "whole number >= 1"), ("0", "whole number >= 1"), ("1", "already started")],
+)
+def test_cpu_threads_option_errors(entry, value, allowed, capsys, tmp_path):
+    # This process has run JAX already, so even a good value is refused, with the reason.
+    import jax.numpy as jnp
+
+    jnp.zeros(1).block_until_ready()
+    config = ROOT / "configs" / "front_axle.yaml"
+    code = importlib.import_module(entry).main(
+        [str(config), "--out", str(tmp_path / "out"), "--cpu-threads", value]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "--cpu-threads" in err[0] and allowed in err[0]
+    assert not (tmp_path / "out").exists()
