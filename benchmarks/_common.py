@@ -115,6 +115,43 @@ def timed(fn, *args, repeats: int = 3, warmup: int = 1) -> dict:
     }
 
 
+def timed_together(fn, *args, repeats: int = 3, warmup: int = 1) -> dict:
+    """:func:`timed` over every process of a ``jax.distributed`` run: a barrier before and
+    after each call, so a call's wall time runs until the slowest process is done (the
+    largest over the processes is kept) and its CPU seconds are summed over the processes."""
+    import numpy as np
+    from jax.experimental import multihost_utils
+
+    for _ in range(warmup):
+        block(fn(*args))
+    walls, cpus = [], []
+    for _ in range(repeats):
+        multihost_utils.sync_global_devices("timed_together: start")
+        c0, t0 = time.process_time(), time.perf_counter()
+        block(fn(*args))
+        multihost_utils.sync_global_devices("timed_together: end")
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    every = multihost_utils.process_allgather(np.asarray([walls, cpus]))  # (processes, 2, R)
+    walls = [float(w) for w in every[:, 0].max(axis=0)]
+    cpus = [float(c) for c in every[:, 1].sum(axis=0)]
+    return {
+        "wall_s": statistics.median(walls),
+        "cpu_s": statistics.median(cpus),
+        "walls": walls,
+        "cpus": cpus,
+    }
+
+
+def pin_to_cpu(worker: int) -> int:
+    """Pin this process to one of the CPUs it may use (``worker`` modulo their number), before
+    JAX starts: XLA's CPU thread pool then has one thread (suspjax.runtime). Returns the CPU."""
+    allowed = sorted(os.sched_getaffinity(0))
+    cpu = allowed[worker % len(allowed)]
+    os.sched_setaffinity(0, {cpu})
+    return cpu
+
+
 def compile_timed(jitted, *args):
     """``(compiled, seconds)``: ``jitted.lower(*args).compile()`` timed."""
     compiled, wall, _ = compile_timed_cpu(jitted, *args)

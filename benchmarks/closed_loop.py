@@ -8,20 +8,93 @@ dt = 1e-3, 5 s roads, float32, every metric accumulated. Rows:
   per-road code under ``vmap``; it stores trajectories to compute metrics, so not at 8192),
   and the same without metrics (final state only);
 * attempts at B = 1024 (and 8192): each change of docs/PERFORMANCE.md switched off or on;
-* ``--devices N`` runs the batch sharded over N host devices (one per core) instead.
+* ``--devices N`` runs the batch sharded over N host devices (one per core) instead;
+* ``--processes N`` runs it sharded over N local processes (``jax.distributed``, gloo CPU
+  collectives), each pinned to one CPU (one XLA thread), one device each: the script
+  re-launches itself as the workers (``--worker I --port P``); a barrier before and after
+  each timed call, so the wall time covers every process; worker 0 writes the rows.
 
-    python benchmarks/closed_loop.py [--quick] [--flag] [--devices N] [--cpu-threads N] [--tag NAME]
+    python benchmarks/closed_loop.py [--quick] [--flag] [--devices N | --processes N]
+                                     [--cpu-threads N] [--tag NAME]
 """
 
 from __future__ import annotations
 
 import sys
 
-from _common import setup, threads_suffix  # noqa: I001  (must run before JAX)
+
+def _arg(name: str):
+    return int(ARGS[ARGS.index(name) + 1]) if name in ARGS else None
+
+
+def run_workers(script: str, argv: list[str], processes: int, timeout_s: float = 3600) -> int:
+    """Run ``script argv --worker I --port P`` as ``processes`` local processes (a
+    ``jax.distributed`` coordinator on 127.0.0.1:P); worker 0's output is shown. If one fails
+    the others are killed (they would wait at the next barrier) and every worker's stderr is
+    printed. Returns 0 when all succeeded, else 1."""
+    import socket
+    import subprocess
+    import tempfile
+    import time
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    logs = [tempfile.TemporaryFile(mode="w+") for _ in range(processes)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, script, *argv, "--worker", str(i), "--port", str(port)],
+            stdout=None if i == 0 else subprocess.DEVNULL,
+            stderr=logs[i],
+        )
+        for i in range(processes)
+    ]
+    deadline = time.monotonic() + timeout_s
+    while True:
+        codes = [p.poll() for p in procs]
+        if all(c == 0 for c in codes):
+            return 0
+        if any(c not in (None, 0) for c in codes) or time.monotonic() > deadline:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+            for i, (p, log) in enumerate(zip(procs, logs, strict=True)):
+                log.seek(0)
+                print(f"--- worker {i} (exit {p.returncode}) stderr ---", file=sys.stderr)
+                print(log.read()[-4000:], file=sys.stderr)
+            return 1
+        time.sleep(0.2)
+
 
 ARGS = sys.argv[1:]
-DEVICES = int(ARGS[ARGS.index("--devices") + 1]) if "--devices" in ARGS else None
+DEVICES, PROCESSES, WORKER = _arg("--devices"), _arg("--processes"), _arg("--worker")
+if PROCESSES and (DEVICES or "--cpu-threads" in ARGS):
+    sys.exit(
+        "--processes N: one device and one CPU thread per process; drop --devices and --cpu-threads"
+    )
+if WORKER is not None and not PROCESSES:
+    sys.exit("--worker I is set by the --processes N launcher, not by hand")
+if PROCESSES and WORKER is None:  # the launcher: no JAX here
+    sys.exit(run_workers(__file__, ARGS, PROCESSES))
+
+from _common import pin_to_cpu, setup, threads_suffix  # noqa: E402, I001  (before JAX)
+
+if WORKER is not None:
+    pin_to_cpu(WORKER)  # before JAX starts: XLA's CPU pool gets one thread
 OPTS = setup(ARGS, devices=DEVICES)
+if PROCESSES:
+    import jax
+
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(
+        coordinator_address=f"127.0.0.1:{_arg('--port')}",
+        num_processes=PROCESSES,
+        process_id=WORKER,
+        initialization_timeout=120,
+    )
+    OPTS.update(processes=PROCESSES, worker_cpus="one each (os.sched_setaffinity)")
+LEAD = WORKER in (None, 0)  # the process that prints and writes
 TAG = (
     ARGS[ARGS.index("--tag") + 1]
     if "--tag" in ARGS
@@ -29,13 +102,22 @@ TAG = (
         "closed_loop"
         + ("_flag" if OPTS["xla_flag"] else "")
         + (f"_{DEVICES}dev" if DEVICES else "")
+        + (f"_{PROCESSES}proc" if PROCESSES else "")
         + threads_suffix()
     )
 )
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-from _common import compile_timed, machine, peak_rss_mib, table, timed, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    compile_timed,
+    machine,
+    peak_rss_mib,
+    table,
+    timed,
+    timed_together,
+    write_json,
+)
 
 from suspjax import fast, front_axle, metrics_batch, sharding, simulate_batch  # noqa: E402
 from suspjax.controllers import fuzzy  # noqa: E402
@@ -97,9 +179,10 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
     """``flops_batch``: the batch one pass of the compiled loop body covers (a block when the
     batch runs block after block; XLA's cost analysis counts a loop body once)."""
     n = roads.shape[0]
-    if DEVICES:
+    timer = timed_together if PROCESSES else timed
+    if DEVICES or PROCESSES:
         call = sharding.sharded(fn)
-        t_compile = timed(call, roads, repeats=1, warmup=0)["wall_s"]  # first call compiles
+        t_compile = timer(call, roads, repeats=1, warmup=0)["wall_s"]  # first call compiles
         flops = None
         memory = None
     else:
@@ -117,7 +200,7 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
             "output_MiB": mem.output_size_in_bytes / 2**20,
             "temp_MiB": mem.temp_size_in_bytes / 2**20,
         }
-    t = timed(call, roads, repeats=REPEATS)
+    t = timer(call, roads, repeats=REPEATS)
     row = {
         "row": label,
         "B": n,
@@ -128,8 +211,11 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
         "road_steps_per_cpu_s": n * N_STEPS / t["cpu_s"],
         **(flops or {}),
         **({"memory": memory} if memory else {}),
+        **({"walls": t["walls"], "cpus": t["cpus"]} if PROCESSES else {}),
         **extra,
     }
+    if not LEAD:
+        return row
     print(
         f"{label:44s} B={n:5d} compile {t_compile:5.2f} s  "
         f"{row['road_steps_per_s'] / 1e6:7.3f} M/s wall  "
@@ -155,6 +241,23 @@ def main():
     if DEVICES:
         payload = {"machine": machine(), "options": OPTS, "rows": rows}
         write_json(TAG, payload)
+        return
+    if PROCESSES:
+        # what the barrier closing each timed call costs by itself (a no-op timed)
+        barrier_s = timed_together(lambda: 0, repeats=5)["wall_s"]
+        if LEAD:
+            payload = {
+                "machine": machine(),
+                "options": OPTS,
+                "closed_loop": "front axle (nonlinear), 2 thesis FLCs, RK4, dt=1e-3, 5 s, float32",
+                "n_steps": N_STEPS,
+                "barrier_s": barrier_s,
+                "peak_rss_MiB_worker0": peak_rss_mib(),
+                "rows": rows,
+            }
+            write_json(TAG, payload)
+            print(f"\nbarrier alone: {barrier_s * 1e3:.2f} ms\n")
+            print(table(rows, COLUMNS))
         return
     for b in BATCHES:
         if b <= 1024:
@@ -231,20 +334,20 @@ def main():
     }
     write_json(TAG, payload)
     print()
-    print(
-        table(
-            rows,
-            [
-                ("row", "implementation"),
-                ("B", "B"),
-                ("compile_s", "compile s"),
-                ("road_steps_per_s", "road-steps/s"),
-                ("road_steps_per_cpu_s", "road-steps/CPU-s"),
-                ("flops_per_road_step", "flops/step"),
-            ],
-        )
-    )
+    print(table(rows, COLUMNS))
+
+
+COLUMNS = [
+    ("row", "implementation"),
+    ("B", "B"),
+    ("compile_s", "compile s"),
+    ("road_steps_per_s", "road-steps/s"),
+    ("road_steps_per_cpu_s", "road-steps/CPU-s"),
+    ("flops_per_road_step", "flops/step"),
+]
 
 
 if __name__ == "__main__":
     main()
+    if PROCESSES:
+        jax.distributed.shutdown()

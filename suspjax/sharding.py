@@ -14,7 +14,10 @@ every process), so the same code runs on host CPUs (``XLA_FLAGS=
 hosts after ``jax.distributed.initialize()``. With several processes each must call with the
 same full (deterministic) batch — roads drawn from the same keys — and
 :func:`put_batch` hands each process's devices their slices
-(``jax.make_array_from_callback``); :func:`to_host` gathers results everywhere.
+(``jax.make_array_from_callback``); a global array already laid out (a previous sharded
+call's output) passes through uncopied; :func:`to_host` gathers results everywhere, in one
+program per call. tests/test_distributed.py runs two CPU processes (gloo collectives) and
+checks their results bit for bit against one process.
 
 A batch that does not divide by the number of devices is padded (by repeating its last
 entry) and the padding is dropped from the results on the host: slicing the padded global
@@ -68,9 +71,16 @@ def _pad_leading(x, size: int):
     extra = size - x.shape[0]
     if extra == 0:
         return x
+    if _spans_processes(x):  # padded on the host: on the devices it would be a gather anyway
+        x = to_host(x)
     lib = np if isinstance(x, np.ndarray) else jnp
     tail = lib.repeat(x[-1:], extra, axis=0)
     return lib.concatenate([x, tail], axis=0)
+
+
+def _spans_processes(x) -> bool:
+    """Whether ``x`` is a jax.Array with pieces on other processes' devices."""
+    return isinstance(x, jax.Array) and not x.is_fully_addressable
 
 
 def put_batch(tree, mesh: Mesh, *, axis: str = BATCH_AXIS):
@@ -93,8 +103,14 @@ def _put(tree, sharding):
     devices' pieces from the (identical) full host array."""
 
     def put(x):
-        if jax.process_count() == 1:
+        if isinstance(x, jax.Array) and x.sharding.is_equivalent_to(sharding, x.ndim):
+            return x  # already there (a previous sharded call's output): no copy
+        if jax.process_count() == 1 or not isinstance(x, (jax.Array, np.ndarray, np.generic)):
+            # a Python scalar keeps its weak type (as one process would): device_put
+            # lays it out on every process's devices
             return jax.device_put(x, sharding)
+        if _spans_processes(x):
+            return jax.device_put(x, sharding)  # re-laid out on the devices
         host = np.asarray(x)
         return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
 
@@ -105,18 +121,33 @@ def to_host(tree):
     """Every leaf as a numpy array holding the whole (global) value, on every process.
 
     One process: each device's slice is copied to the host (no compiled program, no
-    collective). Several processes: arrays split over other processes' devices are gathered
-    (``multihost_utils.process_allgather``); numpy leaves (already whole) pass through.
+    collective). Several processes: the arrays split over other processes' devices are
+    gathered by one compiled program (an all-gather per array, one call for the whole
+    tree, not one per leaf); numpy leaves (already whole) pass through.
     """
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    groups: dict = {}  # one program per device assignment (jit needs one)
+    for i, x in enumerate(leaves):
+        if _spans_processes(x):
+            groups.setdefault(x.sharding._device_assignment, []).append(i)
+    for devices, spread in groups.items():
+        whole = jax.jit(
+            _identity, out_shardings=tuple(_replicated_like(leaves[i], devices) for i in spread)
+        )(*(leaves[i] for i in spread))
+        for i, x in zip(spread, whole, strict=True):
+            leaves[i] = x
+    return jax.tree_util.tree_unflatten(treedef, [np.asarray(x) for x in leaves])
 
-    def gather(x):
-        if isinstance(x, np.ndarray) or getattr(x, "is_fully_addressable", True):
-            return np.asarray(x)
-        from jax.experimental import multihost_utils
 
-        return multihost_utils.process_allgather(x, tiled=True)
+def _identity(*xs):
+    return xs
 
-    return jax.tree_util.tree_map(gather, tree)
+
+def _replicated_like(x, devices):
+    """The whole of ``x`` on every device of ``devices`` (its sharding's, in order)."""
+    if isinstance(x.sharding, NamedSharding):
+        return NamedSharding(x.sharding.mesh, PartitionSpec(), memory_kind=x.sharding.memory_kind)
+    return NamedSharding(Mesh(np.asarray(devices, dtype=object), ("all",)), PartitionSpec())
 
 
 def sharded(

@@ -62,12 +62,13 @@ def sweep(
         **options: for :func:`suspjax.fast.simulate` (``skip``, ``travel_limit`` ...).
     """
     weightings = (CostWeights(),) if weightings is None else tuple(weightings)
-    roads = jnp.asarray(roads)
+    # host arrays stay on the host: sharding lays them out (each process its own devices')
+    roads = roads if isinstance(roads, (jax.Array, np.ndarray)) else jnp.asarray(roads)
     n_roads = roads.shape[0]
     n_sets = jax.tree_util.tree_leaves(param_sets)[0].shape[0]
     unit = cost._replace(weights=CostWeights(*([1.0] * len(TERMS))))
     pairs = np.stack(np.meshgrid(np.arange(n_roads), np.arange(n_sets), indexing="ij"), -1)
-    pairs = jnp.asarray(pairs.reshape(-1, 2), jnp.int32)
+    pairs = pairs.reshape(-1, 2).astype(np.int32)
 
     def run(index, all_roads, all_params):
         local_roads = all_roads[index[:, 0]]
