@@ -23,8 +23,11 @@ JOBS = [
     ("closed_loop.py", []),
     ("closed_loop.py", ["--flag", "--quick"]),
     ("closed_loop.py", ["--devices", "2"]),
+    ("closed_loop.py", ["--processes", "2"]),
+    ("closed_loop.py", ["--cpu-threads", "1"]),
     ("peers.py", []),
     ("gradient.py", []),
+    ("gradient.py", ["--cpu-threads", "1"]),
     ("tuning.py", []),
     ("derivative_free.py", []),
 ]
@@ -52,6 +55,8 @@ def fmt(v, digits=3):
 
 def summary() -> str:
     cl, nf, dev = load("closed_loop"), load("closed_loop_flag"), load("closed_loop_2dev")
+    one, procs = load("closed_loop_1thread"), load("closed_loop_2proc")
+    grad_one = load("gradient_1thread")
     peers, grad, tun, dfo, ceil = (
         load(n) for n in ("peers", "gradient", "tuning", "derivative_free", "ceiling")
     )
@@ -83,6 +88,13 @@ def summary() -> str:
     if dev:
         for r in dev["rows"]:
             add("closed loop: fast, sharded over 2 host devices (1 per core)", r)
+    if one:
+        for r in one["rows"]:
+            if r.get("section") == "forward" and r["row"] == "fast":
+                add("closed loop: fast, one XLA CPU thread (--cpu-threads 1)", r)
+    if procs:
+        for r in procs["rows"]:
+            add("closed loop: fast, 2 processes (jax.distributed), 1 pinned core each", r)
     if cl and nf:
         base = {r["B"]: r for r in cl["rows"] if r["row"] == "fast"}
         for r in nf["rows"]:
@@ -115,6 +127,16 @@ def summary() -> str:
                 f"{r['grad_over_forward']:.2f} | {r['grad_over_fast_forward']:.2f} | "
                 f"{r['grad_compile_s']:.1f} | {fmt(cpu)} | {r['grad_temp_MiB']:.1f} |"
             )
+        for label, g in (("default thread pool", grad), ("one thread", grad_one)):
+            for ab in (g or {}).get("interleaved", []):
+                ratios = ", ".join(
+                    f"{k} {v:.2f}" for k, v in ab["grad_over_forward"].items() if k != "forward"
+                )
+                lines.append(
+                    f"\nInterleaved A/B ({label}, {ab['B']} × {ab['duration_s']:.0f} s, minimum "
+                    f"CPU s of {ab['repeats']}): forward {ab['min_cpu_s']['forward'] * 1e3:.1f} "
+                    f"ms; grad / forward: {ratios}."
+                )
         for r in grad.get("tuning_step_compile", []):
             lines.append(
                 f"\nCompile of the whole tuning step ({r['loss']} loss): {r['compile_s']:.1f} s "
