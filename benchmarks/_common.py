@@ -23,6 +23,22 @@ FLAG = "--xla_cpu_use_fusion_emitters=false"
 _STATE: dict = {}
 
 
+def int_option(argv, name: str) -> int | None:
+    """The whole number after ``name`` in ``argv`` (``None`` when absent); a missing or bad
+    value exits with a message naming the option."""
+    if name not in argv:
+        return None
+    i = argv.index(name) + 1
+    value = argv[i] if i < len(argv) else None
+    try:
+        number = int(value)
+    except (TypeError, ValueError):
+        raise SystemExit(f"{name}: got {value!r}; give a whole number >= 1") from None
+    if number < 1 and name != "--worker":
+        raise SystemExit(f"{name}: got {value!r}; give a whole number >= 1")
+    return number
+
+
 def setup(argv=None, *, devices: int | None = None) -> dict:
     """Parse ``--flag`` / ``--quick`` / ``--cpu-threads N`` from ``argv``, set ``XLA_FLAGS``
     and the CPU thread pool (before JAX)."""
@@ -43,7 +59,7 @@ def setup(argv=None, *, devices: int | None = None) -> dict:
         # XLA's CPU pool is sized when JAX starts: limit it now (suspjax.runtime)
         from suspjax.runtime import limit_cpu_threads
 
-        threads = limit_cpu_threads(int(argv[argv.index("--cpu-threads") + 1]))
+        threads = limit_cpu_threads(int_option(argv, "--cpu-threads"))
     _STATE.update(
         {
             "xla_flag": use_flag,

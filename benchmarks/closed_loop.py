@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import sys
 
+from _common import int_option  # noqa: I001  (imports no JAX)
+
 
 def _arg(name: str):
-    return int(ARGS[ARGS.index(name) + 1]) if name in ARGS else None
+    return int_option(ARGS, name)
 
 
 def run_workers(script: str, argv: list[str], processes: int, timeout_s: float = 3600) -> int:

@@ -44,9 +44,9 @@ def add_cpu_threads_arg(parser) -> None:
         "--cpu-threads",
         default=os.environ.get(CPU_THREADS_ENV),
         metavar="N",
-        help="threads XLA's CPU runtime runs each program on (default: every CPU; env "
-        f"{CPU_THREADS_ENV}); 1 is faster for this project's small batches on 2 cores "
-        "(docs/PERFORMANCE.md)",
+        help="threads XLA's CPU runtime runs each program on, on the first N CPUs (default: "
+        f"every CPU; env {CPU_THREADS_ENV}); 1 runs this project's small batches faster on "
+        "2 cores but compiles slower (docs/PERFORMANCE.md)",
     )
 
 
@@ -60,17 +60,18 @@ def apply_cpu_threads(value) -> None:
         return
     from suspjax import runtime
 
+    key = f"--cpu-threads (or {CPU_THREADS_ENV})"
     allowed = "a whole number >= 1 (threads of XLA's CPU pool)"
     try:
         threads = int(str(value).strip())
     except ValueError:
-        raise ConfigError("--cpu-threads", value, allowed) from None
+        raise ConfigError(key, value, allowed) from None
     if threads < 1:
-        raise ConfigError("--cpu-threads", value, allowed)
+        raise ConfigError(key, value, allowed)
     try:
         runtime.limit_cpu_threads(threads)
     except RuntimeError as err:
-        raise ConfigError("--cpu-threads", value, str(err)) from None
+        raise ConfigError(key, value, str(err)) from None
 
 
 def enable_dtype(dtype: str) -> None:

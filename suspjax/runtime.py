@@ -3,8 +3,9 @@
 XLA:CPU executes the independent kernels of one program concurrently on a thread pool sized,
 when JAX's backend starts, from the CPUs the process may run on. Each step of the batched
 closed loop is ≈ 80–230 small kernels; on this project's 2-core machines handing them between
-two threads costs more than it gains: one thread ran the 16-road tuning step 1.6–2.2× and
-the 1024-road forward 1.46× faster in wall time (docs/PERFORMANCE.md, attempt 43). JAX has no
+two threads costs more than it gains: one thread ran the 16-road forward 1.7× and its
+gradient 1.5× faster, the 1024-road forward 1.46× (wall time, docs/PERFORMANCE.md,
+attempt 43), but compiles are slower on one thread. JAX has no
 option for the pool's size; its maintainers point to the process's CPU affinity
 (jax-ml/jax#1539), which is what :func:`limit_cpu_threads` sets — only while the backend
 starts, so the pool's threads keep the mask and the calling thread gets its CPUs back.
@@ -28,9 +29,12 @@ def backend_started() -> bool:
 def limit_cpu_threads(threads: int) -> int:
     """Start JAX's backends with a CPU thread pool of ``threads`` threads.
 
-    Call it before the first JAX computation (importing suspjax computes nothing). The pool's
-    threads run on the first ``threads`` CPUs the process may use; the calling thread keeps
-    all of them (compilation and Python are not restricted).
+    Call it before the first JAX computation (importing suspjax computes nothing). It starts
+    JAX's backends itself, so ``jax.distributed.initialize`` cannot follow it (pin each
+    process instead, as ``benchmarks/closed_loop.py --processes``). The pool's threads run on
+    the *first* ``threads`` CPUs the process may use — two such processes started side by
+    side share them; give each its own CPUs (``taskset -c``) to use the others. The calling
+    thread keeps all of its CPUs.
 
     Args:
         threads: whole number ≥ 1; more than the CPUs available means all of them.

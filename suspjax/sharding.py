@@ -111,6 +111,9 @@ def _put(tree, sharding):
             return jax.device_put(x, sharding)
         if _spans_processes(x):
             return jax.device_put(x, sharding)  # re-laid out on the devices
+        if getattr(x, "weak_type", False) and x.ndim == 0:
+            # jnp.asarray(2.0) is weakly typed; through numpy it would become strong
+            return jax.device_put(x.item(), sharding)
         host = np.asarray(x)
         return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
 

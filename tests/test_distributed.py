@@ -65,7 +65,8 @@ WORKER = textwrap.dedent(
     """
     import os, sys
     rank, port, out = int(sys.argv[1]), sys.argv[2], sys.argv[3]
-    os.sched_setaffinity(0, {rank % os.cpu_count()})  # one core each, before JAX starts
+    allowed = sorted(os.sched_getaffinity(0))  # the CPUs this process may use
+    os.sched_setaffinity(0, {allowed[rank % len(allowed)]})  # one each, before JAX starts
     import jax
     jax.config.update("jax_enable_x64", True)  # as tests/conftest.py
     jax.config.update("jax_numpy_rank_promotion", "raise")
@@ -84,10 +85,12 @@ WORKER = textwrap.dedent(
     six, five = sharding.to_host(six), f(ROADS[:5])  # five: padding dropped via to_host
     x32 = jnp.arange(6.0, dtype=jnp.float32)
     scaled = sharding.to_host(sharding.sharded(scale)(x32, 2.0))
+    scaled_weak = sharding.to_host(sharding.sharded(scale)(x32, jnp.asarray(2.0)))
     swept = run_sweep()
     arrays = {f"six_{k}": v for k, v in six[0].items()} | {"six_diverged": six[1]}
     arrays |= {f"five_{k}": v for k, v in five[0].items()} | {"five_diverged": five[1]}
     arrays |= {"chained": sharding.to_host(chained), "scaled": scaled}
+    arrays |= {"scaled_weak": scaled_weak}
     arrays |= {"sweep_cost": swept.cost, "sweep_diverged": swept.diverged}
     arrays |= {f"sweep_{k}": v for k, v in swept.metrics.items()}
     np.savez(f"{out}/rank{rank}.npz", **arrays)
@@ -125,11 +128,13 @@ def _reference() -> dict:
     arrays |= {f"five_{k}": v[:5] for k, v in metrics.items()} | {"five_diverged": diverged[:5]}
     arrays |= {"chained": 2.0 * metrics["rms_body_acc_left"]}
     arrays |= {"scaled": np.asarray(jax.jit(names["scale"])(x32, 2.0))}
+    arrays |= {"scaled_weak": np.asarray(jax.jit(names["scale"])(x32, jnp.asarray(2.0)))}
     arrays |= {"sweep_cost": swept.cost, "sweep_diverged": swept.diverged}
     arrays |= {f"sweep_{k}": v for k, v in swept.metrics.items()}
     return arrays
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="CPU affinity is Linux-only")
 def test_two_processes_give_the_results_of_one(tmp_path):
     if not _gloo_available():
         pytest.skip("this jaxlib has no gloo CPU collectives (make_gloo_tcp_collectives)")
@@ -142,27 +147,32 @@ def test_two_processes_give_the_results_of_one(tmp_path):
     )
     env["JAX_PLATFORMS"] = "cpu"
     port = _free_port()
-    workers = [
-        subprocess.Popen(
-            [sys.executable, "-c", WORKER, str(rank), str(port), str(tmp_path), PROGRAMS],
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for rank in range(N_PROCESSES)
-    ]
+    # output to files, not pipes: an undrained pipe could block one worker at a collective
+    logs = [tmp_path / f"worker{rank}.log" for rank in range(N_PROCESSES)]
+    workers = []
+    for rank, log in enumerate(logs):
+        with open(log, "w") as fh:
+            workers.append(
+                subprocess.Popen(
+                    [sys.executable, "-c", WORKER, str(rank), str(port), str(tmp_path), PROGRAMS],
+                    env=env,
+                    stdout=fh,
+                    stderr=subprocess.STDOUT,
+                )
+            )
     try:
         want = _reference()  # while the workers run
-        logs = [w.communicate(timeout=TIMEOUT_S) for w in workers]
+        for w in workers:
+            w.wait(timeout=TIMEOUT_S)
     except BaseException:
         for w in workers:
             w.kill()
-        for rank, w in enumerate(workers):
-            print(f"--- worker {rank} stderr ---\n{w.communicate()[1][-3000:]}")
+            w.wait()
+        for rank, log in enumerate(logs):
+            print(f"--- worker {rank} output ---\n{log.read_text()[-3000:]}")
         raise
-    for rank, (w, (_, err)) in enumerate(zip(workers, logs, strict=True)):
-        assert w.returncode == 0, f"worker {rank} exited {w.returncode}:\n{err[-3000:]}"
+    for rank, (w, log) in enumerate(zip(workers, logs, strict=True)):
+        assert w.returncode == 0, f"worker {rank} exited {w.returncode}:\n{log.read_text()[-3000:]}"
 
     for rank in range(N_PROCESSES):
         facts = json.loads((tmp_path / f"rank{rank}.json").read_text())
@@ -185,3 +195,4 @@ def test_two_processes_give_the_results_of_one(tmp_path):
     assert want["sweep_cost"].shape == (3, 3, 2)
     assert want["six_rms_body_acc_left"].dtype == np.float32
     assert want["scaled"].dtype == np.float32  # a Python float stays weak, as in one process
+    assert want["scaled_weak"].dtype == np.float32  # so does a weakly typed 0-d array

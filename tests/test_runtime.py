@@ -66,6 +66,7 @@ def test_limit_cpu_threads_rejects_bad_values():
             runtime.limit_cpu_threads(bad)
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="CPU affinity is Linux-only")
 @pytest.mark.parametrize("entry", ["suspjax.tune", "suspjax.simulate"])
 @pytest.mark.parametrize(
     "value, allowed",
@@ -82,5 +83,6 @@ def test_cpu_threads_option_errors(entry, value, allowed, capsys, tmp_path):
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert len(err) == 1 and "--cpu-threads" in err[0] and allowed in err[0]
+    assert len(err) == 1 and "--cpu-threads (or SUSPJAX_CPU_THREADS)" in err[0]
+    assert allowed in err[0]
     assert not (tmp_path / "out").exists()
