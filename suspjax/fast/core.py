@@ -463,19 +463,19 @@ def _simulate_block(
         wk_in = sig["body_acc"]
         if stack_wk:  # one filter over the corners side by side: half the operations
             wk_in = (jnp.concatenate(wk_in),)
+        # Each filter's state is one (2 n_sections, width) array, not 2 n_sections arrays:
+        # one kernel writes it per step (forward -11 %, gradient -8 % at 16 roads, run 6).
         wk_out, new_wk = [], []
         for c in range(len(wk_in)):
-            u = wk_in[c]
+            u, rows = wk_in[c], []
             for i, (sigma, omega, c1, c2, d) in enumerate(sections):
                 x1, x2 = wk_state[c][2 * i], wk_state[c][2 * i + 1]
                 y = c1 * x1 + c2 * x2 + d * u
-                new_wk.append((sigma * x1 - omega * x2 + u, omega * x1 + sigma * x2))
+                rows += [sigma * x1 - omega * x2 + u, omega * x1 + sigma * x2]
                 u = y
             wk_out.append(u)
-        new_wk = tuple(
-            tuple(v for pair in new_wk[c * len(sections) : (c + 1) * len(sections)] for v in pair)
-            for c in range(len(wk_in))
-        )
+            new_wk.append(jnp.stack(rows))
+        new_wk = tuple(new_wk)
         if stack_wk:
             wk_out = [wk_out[0][c * batch : (c + 1) * batch] for c in range(n_c)]
         acc = accumulator.update(acc, sig, wk_out, k, ctx)
@@ -524,9 +524,9 @@ def _simulate_block(
     remat_chunks = checkpoint in ("chunk", "both")
     if remat_chunks:
         chunk_body = jax.checkpoint(chunk_body)
-    wk_zero = jnp.zeros((n_c * batch,), dtype) if stack_wk else zero
+    wk_width = n_c * batch if stack_wk else batch
     wk0 = tuple(
-        tuple(wk_zero for _ in range(2 * len(sections))) for _ in range(1 if stack_wk else n_c)
+        jnp.zeros((2 * len(sections), wk_width), dtype) for _ in range(1 if stack_wk else n_c)
     )
     carry = (
         model.initial_state(batch, dtype),
