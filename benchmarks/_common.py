@@ -23,9 +23,9 @@ FLAG = "--xla_cpu_use_fusion_emitters=false"
 _STATE: dict = {}
 
 
-def int_option(argv, name: str) -> int | None:
-    """The whole number after ``name`` in ``argv`` (``None`` when absent); a missing or bad
-    value exits with a message naming the option."""
+def int_option(argv, name: str, minimum: int = 1) -> int | None:
+    """The whole number (>= ``minimum``) after ``name`` in ``argv``, ``None`` when absent; a
+    missing or bad value exits with a message naming the option."""
     if name not in argv:
         return None
     i = argv.index(name) + 1
@@ -33,9 +33,9 @@ def int_option(argv, name: str) -> int | None:
     try:
         number = int(value)
     except (TypeError, ValueError):
-        raise SystemExit(f"{name}: got {value!r}; give a whole number >= 1") from None
-    if number < 1 and name != "--worker":
-        raise SystemExit(f"{name}: got {value!r}; give a whole number >= 1")
+        number = None
+    if number is None or number < minimum:
+        raise SystemExit(f"{name}: got {value!r}; give a whole number >= {minimum}")
     return number
 
 
@@ -109,20 +109,29 @@ def block(x):
     return jax.block_until_ready(x)
 
 
-def timed(fn, *args, repeats: int = 3, warmup: int = 1) -> dict:
+def timed(fn, *args, repeats: int = 3, warmup: int = 1, barrier=None) -> dict:
     """Median wall and process-CPU seconds of ``fn(*args)`` over ``repeats`` (after warm-up).
 
     CPU seconds are reported because the machine is shared: when other processes hold the
     cores, wall time stretches while the CPU time this process needed stays close.
+    ``barrier(tag)``, when given, runs before and after each timed call (inside the timing).
     """
     for _ in range(warmup):
         block(fn(*args))
     walls, cpus = [], []
     for _ in range(repeats):
+        if barrier:
+            barrier("start")
         c0, t0 = time.process_time(), time.perf_counter()
         block(fn(*args))
+        if barrier:
+            barrier("end")
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
+    return _summary(walls, cpus)
+
+
+def _summary(walls, cpus) -> dict:
     return {
         "wall_s": statistics.median(walls),
         "cpu_s": statistics.median(cpus),
@@ -138,25 +147,15 @@ def timed_together(fn, *args, repeats: int = 3, warmup: int = 1) -> dict:
     import numpy as np
     from jax.experimental import multihost_utils
 
-    for _ in range(warmup):
-        block(fn(*args))
-    walls, cpus = [], []
-    for _ in range(repeats):
-        multihost_utils.sync_global_devices("timed_together: start")
-        c0, t0 = time.process_time(), time.perf_counter()
-        block(fn(*args))
-        multihost_utils.sync_global_devices("timed_together: end")
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    every = multihost_utils.process_allgather(np.asarray([walls, cpus]))  # (processes, 2, R)
-    walls = [float(w) for w in every[:, 0].max(axis=0)]
-    cpus = [float(c) for c in every[:, 1].sum(axis=0)]
-    return {
-        "wall_s": statistics.median(walls),
-        "cpu_s": statistics.median(cpus),
-        "walls": walls,
-        "cpus": cpus,
-    }
+    def barrier(tag):
+        multihost_utils.sync_global_devices(f"timed_together: {tag}")
+
+    mine = timed(fn, *args, repeats=repeats, warmup=warmup, barrier=barrier)
+    every = multihost_utils.process_allgather(np.asarray([mine["walls"], mine["cpus"]]))
+    # every: (processes, 2, repeats)
+    return _summary(
+        [float(w) for w in every[:, 0].max(axis=0)], [float(c) for c in every[:, 1].sum(axis=0)]
+    )
 
 
 def pin_to_cpu(worker: int) -> int:

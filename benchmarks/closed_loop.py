@@ -25,8 +25,8 @@ import sys
 from _common import int_option  # noqa: I001  (imports no JAX)
 
 
-def _arg(name: str):
-    return int_option(ARGS, name)
+def _arg(name: str, minimum: int = 1):
+    return int_option(ARGS, name, minimum)
 
 
 def run_workers(script: str, argv: list[str], processes: int, timeout_s: float = 3600) -> int:
@@ -70,7 +70,7 @@ def run_workers(script: str, argv: list[str], processes: int, timeout_s: float =
 
 
 ARGS = sys.argv[1:]
-DEVICES, PROCESSES, WORKER = _arg("--devices"), _arg("--processes"), _arg("--worker")
+DEVICES, PROCESSES, WORKER = _arg("--devices"), _arg("--processes"), _arg("--worker", minimum=0)
 if PROCESSES and (DEVICES or "--cpu-threads" in ARGS):
     sys.exit(
         "--processes N: one device and one CPU thread per process; drop --devices and --cpu-threads"

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from suspjax.fast.trig import sincos
-from suspjax.models.base import FORCE_LIMIT_MODES, GRAVITY
+from suspjax.models.base import GRAVITY, check_force_limit
 from suspjax.models.front_axle import FrontAxleParams
 from suspjax.models.quarter_car import QuarterCarParams
 
@@ -97,8 +97,7 @@ def _tire(k_t, deflection, static, liftoff, width):
 
 
 def _check_options(force_limit, trig):
-    if force_limit not in FORCE_LIMIT_MODES:
-        raise ValueError(f"force_limit={force_limit!r} is not one of {FORCE_LIMIT_MODES}")
+    check_force_limit(force_limit)
     if trig not in TRIG_MODES:
         raise ValueError(f"trig={trig!r} is not one of {TRIG_MODES}")
 

@@ -110,6 +110,12 @@ def tire_force(tire_stiffness, tire_deflection, static_load, liftoff: bool, widt
     return width * jax.nn.softplus(total / width) - static_load
 
 
+def check_force_limit(force_limit) -> None:
+    """Refuse a force-limit mode that is not one of :data:`FORCE_LIMIT_MODES`."""
+    if force_limit not in FORCE_LIMIT_MODES:
+        raise ValueError(f"force_limit={force_limit!r} is not one of {FORCE_LIMIT_MODES}")
+
+
 def actuated(dynamics: Callable, n_q: int, force_limit: str | None, actuator_lag: bool):
     """``(applied_force, derivative)`` of a model, from its mechanical part.
 
@@ -122,7 +128,11 @@ def actuated(dynamics: Callable, n_q: int, force_limit: str | None, actuator_lag
     Returns:
         ``applied_force(p, state, command)`` (N per corner) and the model's
         ``derivative(p, state, command, road)``.
+
+    Raises:
+        ValueError: ``force_limit`` is not one of :data:`FORCE_LIMIT_MODES`.
     """
+    check_force_limit(force_limit)
 
     def applied_force(p, state, command):
         if actuator_lag:

@@ -21,7 +21,6 @@ import jax.numpy as jnp
 from suspjax._pytree import pytree_dataclass
 from suspjax.models._linear import relative_basis_linearisation
 from suspjax.models.base import (
-    FORCE_LIMIT_MODES,
     GRAVITY,
     Model,
     actuated,
@@ -79,8 +78,6 @@ def front_axle(
         force_limit: actuator limit mode, ``None``, ``"clip"`` or ``"smooth"``.
         actuator_lag: first-order lag between commanded and applied force.
     """
-    if force_limit not in FORCE_LIMIT_MODES:
-        raise ValueError(f"force_limit={force_limit!r} is not one of {FORCE_LIMIT_MODES}")
     n_q = 8
     n_state = n_q + (2 if actuator_lag else 0)
 
