@@ -76,6 +76,8 @@ def losses(kind, **options):
             # explicit: the rows are labelled by it (run 3's default was False)
             pack_params=options.pop("pack_params", False),
         )
+        # explicit too: make_loss's default is "adjoint" since run 7, the rows' is "step"
+        options.setdefault("checkpoint", "step")
         return fast.make_loss(
             fast.front_axle(
                 trig=options.pop("trig", "poly"), adjoint=options.pop("adjoint", False)
@@ -153,9 +155,11 @@ def interleaved(road_batch, variants, repeats=7):
     return row
 
 
-def tuning_step_compile(kind, **loss_options):
+def tuning_step_compile(kind, compiler_options="auto", **loss_options):
     """Compile of the whole jitted tuning step of ``suspjax.tuning.make_step`` (16 roads × 3 s
-    sampled inside it by the fast generator, value and gradient, adam), as ``tune`` runs it."""
+    sampled inside it by the fast generator, value and gradient, adam), as ``tune`` runs it
+    (``compiler_options="auto"``: XLA:CPU's classic emitters, ``None``: XLA's defaults), and
+    the step's run time (minimum of 10 calls, wall s)."""
     from suspjax.tune_setup import road_sampler
     from suspjax.tuning import OptimiserSpec, make_optimiser, make_step
 
@@ -163,11 +167,26 @@ def tuning_step_compile(kind, **loss_options):
     sample = road_sampler(3.0, DT, 16, dict(options, correlation=0.5), jnp.float32)
     optimiser = make_optimiser(OptimiserSpec("adam", 0.05, "cosine", 1.0, 150, 40, 0.0))
     raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
-    step = make_step(losses(kind, **loss_options), optimiser, sample)
+    step = make_step(
+        losses(kind, **loss_options), optimiser, sample, compiler_options=compiler_options
+    )
     args = (raw, optimiser.init(raw), jax.random.PRNGKey(0), jnp.asarray(0, jnp.int32))
-    _, wall, cpu = compile_timed_cpu(step, *args)
+    compiled, wall, cpu = compile_timed_cpu(step, *args)
+    block(compiled(*args))
+    run = []
+    for _ in range(10):
+        t0 = time.perf_counter()
+        block(compiled(*args))
+        run.append(time.perf_counter() - t0)
     label = kind + "".join(f", {k}={v}" for k, v in loss_options.items())
-    row = {"loss": label, "compile_s": wall, "compile_cpu_s": cpu, "load": os.getloadavg()[0]}
+    row = {
+        "loss": label,
+        "compiler_options": compiler_options,
+        "compile_s": wall,
+        "compile_cpu_s": cpu,
+        "step_s": min(run),
+        "load": os.getloadavg()[0],
+    }
     print(row, flush=True)
     return row
 
@@ -178,8 +197,11 @@ def main():
     rows.append(measure("fast (checkpoint=step)", "fast", small))
     rows.append(measure("per-road vmap (jax.checkpoint per step)", "per-road", small))
     packed = dict(pack_params=True)
+    # what python -m suspjax.tune runs (suspjax.fast.make_loss's defaults)
+    defaults = dict(pack_params=True, checkpoint="adjoint")
     adjoints = dict(pack_params=True, adjoint=True, checkpoint="adjoint")
     attempts = [
+        ("fast, pack_params + checkpoint=adjoint (make_loss's defaults)", defaults),
         ("fast, packed FLC parameters (pack_params)", packed),
         ("fast, pack_params + plant adjoint + checkpoint=adjoint", adjoints),
         ("fast, corners not stacked", dict(stack_corners=False)),
@@ -190,16 +212,24 @@ def main():
         ("fast, autodiff fuzzy backward", dict(custom_gradient=False)),
         ("fast, fence=False", dict(fence=False)),
     ]
-    for label, options in attempts[: 2 if OPTS["quick"] else None]:
+    for label, options in attempts[: 3 if OPTS["quick"] else None]:
         rows.append(measure(label, "fast", small, **options))
     ab = [
         interleaved(
             small,
-            [("split", {}), ("pack_params", packed), ("pack_params + adjoints", adjoints)],
+            [
+                ("split", {}),
+                ("pack_params", packed),
+                ("pack_params + checkpoint=adjoint (defaults)", defaults),
+                ("pack_params + adjoints", adjoints),
+            ],
         )
     ]
     steps = [tuning_step_compile(kind) for kind in ("fast", "per-road")]
-    steps += [tuning_step_compile("fast", **packed), tuning_step_compile("fast", **adjoints)]
+    # XLA's defaults against the classic emitters (make_step's "auto"), alternately
+    for options in ("auto", None, "auto", None):
+        steps.append(tuning_step_compile("fast", compiler_options=options, **defaults))
+    steps.append(tuning_step_compile("fast", **adjoints))
     if not OPTS["quick"]:
         big = roads(1024, 5.0)
         rows.append(measure("fast (checkpoint=both)", "fast", big, repeats=2, checkpoint="both"))

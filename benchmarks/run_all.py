@@ -139,8 +139,10 @@ def summary() -> str:
                 )
         for r in grad.get("tuning_step_compile", []):
             lines.append(
-                f"\nCompile of the whole tuning step ({r['loss']} loss): {r['compile_s']:.1f} s "
-                f"wall, {r['compile_cpu_s']:.1f} CPU s (load {r['load']:.1f})."
+                f"\nCompile of the whole tuning step ({r['loss']} loss, compiler_options="
+                f"{r.get('compiler_options', 'XLA defaults')}): {r['compile_s']:.1f} s wall, "
+                f"{r['compile_cpu_s']:.1f} CPU s (load {r['load']:.1f})"
+                + (f"; one step {r['step_s'] * 1e3:.1f} ms." if "step_s" in r else ".")
             )
         lines.append("")
     if tun:

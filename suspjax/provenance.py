@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import platform
 import sys
 from importlib import metadata
@@ -60,6 +61,7 @@ def run_record(cfg: dict, command: str, argv: list[str] | None = None) -> dict[s
         "jax_backend": jax.default_backend(),
         "jax_devices": [str(d.device_kind) for d in jax.devices()],
         "x64": bool(jax.config.jax_enable_x64),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "seeds": seeds(cfg),
         "config_sha256": config_digest(cfg),
         "config": cfg,

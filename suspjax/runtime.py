@@ -1,4 +1,4 @@
-"""How many threads XLA's CPU runtime runs a compiled program on.
+"""How XLA's CPU runtime compiles and runs a program: its thread pool, its compile options.
 
 XLA:CPU executes the independent kernels of one program concurrently on a thread pool sized,
 when JAX's backend starts, from the CPUs the process may run on. Each step of the batched
@@ -12,6 +12,10 @@ starts, so the pool's threads keep the mask and the calling thread gets its CPUs
 
 Linux only (``os.sched_setaffinity``). Host devices (``--xla_force_host_platform_device_count``)
 share the one pool: a sharded run over N host devices wants N threads.
+
+:func:`fast_compile_options` gives the per-program compile options of the tuning step: a
+program compiled once per tune and run a few hundred times, whose compile is most of a
+short tune's first seconds (docs/PERFORMANCE.md, attempt 48).
 """
 
 from __future__ import annotations
@@ -66,3 +70,33 @@ def limit_cpu_threads(threads: int) -> int:
     finally:
         os.sched_setaffinity(0, set(allowed))
     return len(chosen)
+
+
+#: XLA:CPU options for a program whose compile time matters more than a few per cent of its
+#: run time: XLA's classic LLVM IR emitters instead of its MLIR fusion emitters. The tuning
+#: step (16 roads × 3 s, value and gradient, adam) compiles 1.3–1.4× faster (its XLA part
+#: 3.5–4.0 → 2.3–2.5 s) and runs 0–6 % slower (docs/PERFORMANCE.md, attempt 48).
+FAST_COMPILE_CPU = {"xla_cpu_use_fusion_emitters": False}
+_OPTION = "xla_cpu_use_fusion_emitters"
+
+
+def fast_compile_options() -> dict | None:
+    """Compile options (``jax.jit(..., compiler_options=...)``) that shorten the compile of
+    the default backend at a small cost in run time: :data:`FAST_COMPILE_CPU` on CPU.
+
+    Returns:
+        The options, or ``None`` where there are none: a backend other than CPU, an
+        ``XLA_FLAGS`` that names the option (the user's choice then applies to every
+        program), or a JAX that does not know them (checked by compiling a one-operation
+        program with them).
+    """
+    import jax
+
+    if jax.default_backend() != "cpu" or _OPTION in os.environ.get("XLA_FLAGS", ""):
+        return None
+    options = dict(FAST_COMPILE_CPU)
+    try:
+        jax.jit(lambda x: x + 1.0, compiler_options=options).lower(0.0).compile()
+    except (TypeError, RuntimeError):  # no compiler_options in jit; an unknown option
+        return None
+    return options

@@ -28,6 +28,7 @@ from suspjax.cost import CostSpec, batch_cost
 from suspjax.io import write_atomic
 from suspjax.parameterise import Tunable, split
 from suspjax.rollout import simulate_batch
+from suspjax.runtime import fast_compile_options
 
 HISTORY_FIELDS = (
     "step",
@@ -103,9 +104,30 @@ def make_loss(model, controller, tunable: Tunable, vehicle, dt: float, cost: Cos
 
 
 def make_step(
-    loss: Callable, optimiser: optax.GradientTransformation, sample_roads: Callable
+    loss: Callable,
+    optimiser: optax.GradientTransformation,
+    sample_roads: Callable,
+    *,
+    compiler_options: dict | str | None = "auto",
 ) -> Callable:
-    """The jitted update ``(free_raw, opt_state, key, step) -> (free_raw, opt_state, info)``."""
+    """The jitted update ``(free_raw, opt_state, key, step) -> (free_raw, opt_state, info)``.
+
+    Args:
+        loss: from :func:`make_loss` (or :func:`suspjax.fast.make_loss`).
+        optimiser: the optax transformation.
+        sample_roads: ``key -> roads`` of the training batch (jit-able).
+        compiler_options: XLA options for compiling the step: ``"auto"`` those of
+            :func:`suspjax.runtime.fast_compile_options` (on CPU a compile ≈ 1.3× faster
+            for a step 0–6 % slower: the step is compiled once and run ≈ 150 times), ``None``
+            XLA's defaults (or ``XLA_FLAGS``), or a dict as ``jax.jit``'s
+            ``compiler_options``.
+    """
+    if compiler_options == "auto":
+        compiler_options = fast_compile_options()
+    elif compiler_options is not None and not isinstance(compiler_options, dict):
+        raise ValueError(
+            f"compiler_options={compiler_options!r}: allowed are 'auto', None or a dict"
+        )
 
     def step(free_raw, opt_state, key, index):
         roads = sample_roads(jax.random.fold_in(key, index))
@@ -125,6 +147,8 @@ def make_step(
             {"cost": value, **terms, "grad_norm": grad_norm, "skipped": ~finite},
         )
 
+    if compiler_options:
+        return jax.jit(step, compiler_options=compiler_options)
     return jax.jit(step)
 
 
@@ -181,6 +205,7 @@ def tune(
     checkpoint_every: int = 10,
     resume: bool = False,
     stop_after: int | None = None,
+    compiler_options: dict | str | None = "auto",
 ) -> TuneResult:
     """Run the optimiser loop (see the module docstring).
 
@@ -195,6 +220,7 @@ def tune(
         checkpoint_every: steps between checkpoints.
         resume: continue from ``<label>.ckpt`` if it exists.
         stop_after: stop (as if interrupted) after this many steps of this call, for tests.
+        compiler_options: how the step is compiled (:func:`make_step`).
     """
     free_raw, fixed = split(tunable.raw, tunable.free)
     finished = None
@@ -212,7 +238,7 @@ def tune(
         finished = saved.get("stopped")
     else:
         finished = None
-    step_fn = make_step(loss, optimiser, sample_roads)
+    step_fn = make_step(loss, optimiser, sample_roads, compiler_options=compiler_options)
     # The best smoothed cost that counted as an improvement (not the history's minimum:
     # on a slow decline they differ, and the plateau test must resume where it was).
     best = saved.get("best", min((h["smoothed_cost"] for h in history), default=np.inf))

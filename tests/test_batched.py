@@ -19,7 +19,7 @@ from suspjax.controllers.skyhook import SkyhookParams, skyhook
 from suspjax.cost import CostReferences, CostSpec, CostWeights, cost_terms
 from suspjax.fast import roads as fast_roads
 from suspjax.fast.controllers import centre_average, pack_fuzzy
-from suspjax.fast.trig import sincos
+from suspjax.fast.trig import sincos, with_derivative
 from suspjax.fast.tuning import make_loss as fast_loss
 from suspjax.models import front_axle, quarter_car
 from suspjax.parameterise import FAMILY_GROUPS, fuzzy_tunable, passive_tunable, skyhook_tunable
@@ -187,9 +187,9 @@ def test_quarter_car_skyhook_and_divergence():
 
 def test_tuning_gradient_matches_per_road():
     """The gradient of the batched tuning loss (hand-written fuzzy backward, corners stacked;
-    packed or split parameters, autodiff or hand-derived plant adjoint) equals the per-road
-    tuner's, for every FLC group, at a point away from the seed, and a float64 central
-    difference along a random direction."""
+    packed or split parameters, autodiff or hand-derived plant adjoint, ``checkpoint``
+    "adjoint" or "step") equals the per-road tuner's, for every FLC group, at a point away
+    from the seed, and a float64 central difference along a random direction."""
     model, vehicle = front_axle(), front_axle().default_params()
     road_batch = _roads(2, duration=0.3)[1:3]
     groups = ("centres", "widths", "rule_outputs", "output_gain", "input_scaling")
@@ -205,8 +205,9 @@ def test_tuning_gradient_matches_per_road():
     new_loss = fast_loss(fast.front_axle(), fast.fuzzy_controller(), tunable, vehicle, DT, spec)
     (v_ref, _), g_ref = jax.jit(jax.value_and_grad(ref_loss, has_aux=True))(point, road_batch)
     (v_new, _), g_new = jax.jit(jax.value_and_grad(new_loss, has_aux=True))(point, road_batch)
-    # the default packs the fuzzy parameters (2-D backward, attempt 37); this one: the scalar
-    # split with the hand-derived plant adjoint and the primal-form forward (attempts 34, 35)
+    # the default packs the fuzzy parameters (2-D backward, attempt 37) and runs the
+    # primal-form forward (checkpoint="adjoint", attempt 35); this one: the scalar split with
+    # the hand-derived plant adjoint (attempt 34), jax.checkpoint per step
     adjoint_loss = fast_loss(
         fast.front_axle(adjoint=True),
         fast.fuzzy_controller(pack_params=False),
@@ -214,7 +215,7 @@ def test_tuning_gradient_matches_per_road():
         vehicle,
         DT,
         spec,
-        checkpoint="adjoint",
+        checkpoint="step",
     )
     (v_adj, _), g_adj = jax.jit(jax.value_and_grad(adjoint_loss, has_aux=True))(point, road_batch)
     np.testing.assert_allclose(v_new, v_ref, rtol=1e-10)
@@ -390,6 +391,30 @@ def test_sincos_accuracy_and_gradient():
     np.testing.assert_allclose(s32, np.sin(np.asarray(x)), atol=3e-6)
 
 
+def test_with_derivative_first_and_higher_derivatives():
+    """``with_derivative`` (the front axle's fenced sin/cos, whose tangent reads the given
+    values): value, first, second and third derivatives of a product of its outputs equal
+    ``jnp.sin``/``jnp.cos``'s, in reverse and forward mode."""
+    one = jnp.asarray(1.0) + 0.0 * jnp.asarray(0.3)
+
+    def fenced(x):
+        s, c = with_derivative(x, *(v / one for v in sincos(x)))
+        return s * c + s * s * x
+
+    def exact(x):
+        return jnp.sin(x) * jnp.cos(x) + jnp.sin(x) ** 2 * x
+
+    for x in (0.7, -2.9, 11.0):
+        for order in range(4):
+            f, g = fenced, exact
+            for _ in range(order):
+                f, g = jax.grad(f), jax.grad(g)
+            np.testing.assert_allclose(float(f(x)), float(g(x)), rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(
+            jax.jvp(fenced, (x,), (1.0,))[1], jax.jvp(exact, (x,), (1.0,))[1], rtol=1e-12
+        )
+
+
 def test_bad_arguments_are_refused():
     vehicle = front_axle().default_params()
     with pytest.raises(ValueError, match="roads must have shape"):
@@ -398,16 +423,13 @@ def test_bad_arguments_are_refused():
         fast.front_axle(trig="table")
     with pytest.raises(ValueError, match="stack_corners"):
         fast.fuzzy_controller(stack_corners="yes")
-    with pytest.raises(ValueError, match="unknown output"):
-        fast.simulate(
-            fast.front_axle(),
-            vehicle,
-            fast.passive(),
-            (),
-            jnp.zeros((1, 11, 2)),
-            DT,
-            outputs=("nope",),
-        )
+    for option, match in (
+        ({"outputs": ("nope",)}, "unknown output"),
+        ({"checkpoint": "steps"}, "checkpoint='steps' is not one of"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            zeros = jnp.zeros((1, 11, 2))
+            fast.simulate(fast.front_axle(), vehicle, fast.passive(), (), zeros, DT, **option)
     with pytest.raises(ValueError, match="adjoint=True supports only"):
         fast.front_axle(adjoint=True, linear=True)
     # the plant's hand-derived adjoint holds the vehicle fixed: tuning it is refused

@@ -483,6 +483,7 @@ def test_same_config_and_seed_give_the_same_results(runs):
     for package in ("jax", "jaxlib", "optax", "numpy"):
         assert record["versions"][package] == metadata.version(package)
     assert record["command"] == "suspjax.tune" and record["jax_backend"] == jax.default_backend()
+    assert record["xla_flags"] == os.environ.get("XLA_FLAGS", "")
 
 
 # ----------------------------------------------------------------------------- divergence

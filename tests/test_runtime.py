@@ -1,4 +1,5 @@
-"""suspjax.runtime.limit_cpu_threads and the entry points' --cpu-threads option."""
+"""suspjax.runtime: limit_cpu_threads, the entry points' --cpu-threads option, and
+fast_compile_options."""
 
 from __future__ import annotations
 
@@ -86,3 +87,21 @@ def test_cpu_threads_option_errors(entry, value, allowed, capsys, tmp_path):
     assert len(err) == 1 and "--cpu-threads (or SUSPJAX_CPU_THREADS)" in err[0]
     assert allowed in err[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_fast_compile_options(monkeypatch):
+    """On CPU the classic-emitter options (which this jaxlib accepts); None where XLA_FLAGS
+    names the option already, or for an option XLA does not know (instead of an error at
+    the first compile); no options elsewhere."""
+    import jax
+
+    if jax.default_backend() != "cpu":
+        assert runtime.fast_compile_options() is None
+        return
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    assert runtime.fast_compile_options() == runtime.FAST_COMPILE_CPU
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")  # the user's
+    assert runtime.fast_compile_options() is None
+    monkeypatch.delenv("XLA_FLAGS")
+    monkeypatch.setattr(runtime, "FAST_COMPILE_CPU", {"xla_no_such_option": True})
+    assert runtime.fast_compile_options() is None

@@ -473,6 +473,29 @@ def test_step_skips_a_divergent_simulation(quarter):
         assert all(same) if diverged else not all(same)
 
 
+def test_step_compiler_options(quarter):
+    """``make_step``'s default compiles with :func:`suspjax.runtime.fast_compile_options`
+    (on CPU XLA's classic emitters): the same update as XLA's defaults, to rounding; a value
+    that is neither "auto", None nor a dict is refused by name."""
+    tunable = passive_tunable(FAMILY_GROUPS["passive"])
+    loss = make_loss(quarter.model, passive(), tunable, quarter.vehicle, DT, quarter.cost)
+    optimiser = make_optimiser(OptimiserSpec())
+    raw = {"spring_stiffness": jnp.asarray(0.1), "damping": jnp.asarray(-0.2)}
+    state = optimiser.init(raw)
+    outs = [
+        make_step(loss, optimiser, lambda key: quarter.roads, compiler_options=options)(
+            raw, state, jax.random.PRNGKey(0), 0
+        )
+        for options in ("auto", None)
+    ]
+    rtol = 1e-10 if quarter.roads.dtype == jnp.float64 else 1e-5
+    for a, b in zip(leaves(outs[0]), leaves(outs[1]), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=rtol, atol=0)
+    assert not bool(outs[0][2]["skipped"])
+    with pytest.raises(ValueError, match="compiler_options='fast'.*'auto', None or a dict"):
+        make_step(loss, optimiser, lambda key: quarter.roads, compiler_options="fast")
+
+
 @pytest.mark.parametrize("broken", ["value", "gradient"])
 def test_step_skips_a_non_finite_loss_and_tune_survives(broken):
     """A NaN cost, or a finite cost with a non-finite gradient (what the fuzzy controller at

@@ -335,6 +335,10 @@ def _primal_forward(step):
     return wrapped
 
 
+#: The values of :func:`simulate`'s ``checkpoint``.
+CHECKPOINT_MODES = ("step", "chunk", "both", None, "adjoint")
+
+
 def _skip_steps(skip, dt, n_steps, what):
     k0 = int(round(float(skip) / float(dt)))
     if k0 < 0 or k0 >= n_steps:
@@ -692,6 +696,8 @@ def simulate(
         stack_corners,
     )
     check_stack(stack_corners)
+    if checkpoint not in CHECKPOINT_MODES:
+        raise ValueError(f"checkpoint={checkpoint!r} is not one of {CHECKPOINT_MODES}")
     roads = jnp.asarray(roads)
     batch = roads.shape[0] if roads.ndim == 3 else 0
     block = _resolve_block(block_size, batch)

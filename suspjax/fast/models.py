@@ -22,7 +22,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from suspjax.fast.trig import sincos
+from suspjax.fast.trig import sincos, with_derivative
 from suspjax.models.base import GRAVITY, check_force_limit
 from suspjax.models.front_axle import FrontAxleParams
 from suspjax.models.quarter_car import QuarterCarParams
@@ -179,9 +179,13 @@ def front_axle(
     def rhs(p, state, force, road, fence, aux=None):
         z, phi, zul, zur, vz, vphi, vul, vur = state[:8]
         a, b = p.half_track_left, p.half_track_right
-        s, c = stage_trig(phi, aux)
-        if fence is not None and c is not None:
-            s, c = fence((s, c))
+        if fence is not None and aux is None and not linear:
+            # the fenced values, and a derivative that reads them (not the polynomials)
+            s, c = with_derivative(phi, *fence(trig_of(phi)))
+        else:
+            s, c = stage_trig(phi, aux)
+            if fence is not None and c is not None:
+                s, c = fence((s, c))
         cv = vphi if c is None else c * vphi
         zsl, zsr = z + a * s, z - b * s
         vsl, vsr = vz + a * cv, vz - b * cv

@@ -29,7 +29,13 @@ def make_loss(
     **options,
 ) -> Callable:
     """``loss(free_raw, roads) -> (mean cost, mean terms)``; ``options`` go to
-    :func:`suspjax.fast.simulate` (``chunk``, ``checkpoint``, ``block_size`` ...)."""
+    :func:`suspjax.fast.simulate` (``chunk``, ``checkpoint``, ``block_size`` ...).
+
+    ``checkpoint`` defaults to ``"adjoint"`` here (``simulate``'s default is ``"step"``):
+    the same carry-only memory, and the gradient's forward pass runs the plain primal step;
+    the tuning step of configs/front_axle.yaml runs 5–7 % faster (docs/PERFORMANCE.md,
+    attempts 35, 50)."""
+    options = {"checkpoint": "adjoint", **options}
     _, fixed = split(tunable.raw, tunable.free)
 
     def loss(free_raw, roads):
