@@ -108,7 +108,7 @@ def make_step(
     optimiser: optax.GradientTransformation,
     sample_roads: Callable,
     *,
-    compiler_options: dict | str | None = "auto",
+    compiler_options: dict | str | None = None,
 ) -> Callable:
     """The jitted update ``(free_raw, opt_state, key, step) -> (free_raw, opt_state, info)``.
 
@@ -116,11 +116,13 @@ def make_step(
         loss: from :func:`make_loss` (or :func:`suspjax.fast.make_loss`).
         optimiser: the optax transformation.
         sample_roads: ``key -> roads`` of the training batch (jit-able).
-        compiler_options: XLA options for compiling the step: ``"auto"`` those of
-            :func:`suspjax.runtime.fast_compile_options` (on CPU a compile ≈ 1.3× faster
-            for a step 0–6 % slower: the step is compiled once and run ≈ 150 times), ``None``
-            XLA's defaults (or ``XLA_FLAGS``), or a dict as ``jax.jit``'s
-            ``compiler_options``.
+        compiler_options: XLA options for compiling the step: ``None`` (default) XLA's
+            (or ``XLA_FLAGS``'s); ``"auto"`` those of
+            :func:`suspjax.runtime.fast_compile_options` (on CPU a compile ≈ 1.3× faster for
+            a step ≈ 4 % slower: the step is compiled once and run ≈ 150 times; what
+            :func:`tune` asks for); or a dict as ``jax.jit``'s ``compiler_options``. Only a
+            top-level caller may ask for options: ``jax.jit`` refuses them on a jit nested
+            in another (a step called inside a user's jitted function needs ``None``).
     """
     if compiler_options == "auto":
         compiler_options = fast_compile_options()
@@ -220,7 +222,8 @@ def tune(
         checkpoint_every: steps between checkpoints.
         resume: continue from ``<label>.ckpt`` if it exists.
         stop_after: stop (as if interrupted) after this many steps of this call, for tests.
-        compiler_options: how the step is compiled (:func:`make_step`).
+        compiler_options: how the step is compiled (:func:`make_step`; here ``"auto"``:
+            the loop calls the step at top level).
     """
     free_raw, fixed = split(tunable.raw, tunable.free)
     finished = None

@@ -474,9 +474,10 @@ def test_step_skips_a_divergent_simulation(quarter):
 
 
 def test_step_compiler_options(quarter):
-    """``make_step``'s default compiles with :func:`suspjax.runtime.fast_compile_options`
-    (on CPU XLA's classic emitters): the same update as XLA's defaults, to rounding; a value
-    that is neither "auto", None nor a dict is refused by name."""
+    """``make_step(compiler_options="auto")`` (what ``tune`` uses) compiles with
+    :func:`suspjax.runtime.fast_compile_options` (on CPU XLA's classic emitters): the same
+    update as XLA's defaults, to rounding; a value that is neither "auto", None nor a dict
+    is refused by name."""
     tunable = passive_tunable(FAMILY_GROUPS["passive"])
     loss = make_loss(quarter.model, passive(), tunable, quarter.vehicle, DT, quarter.cost)
     optimiser = make_optimiser(OptimiserSpec())
@@ -494,6 +495,23 @@ def test_step_compiler_options(quarter):
     assert not bool(outs[0][2]["skipped"])
     with pytest.raises(ValueError, match="compiler_options='fast'.*'auto', None or a dict"):
         make_step(loss, optimiser, lambda key: quarter.roads, compiler_options="fast")
+
+
+def test_step_nests_in_a_jitted_function_by_default():
+    """The default step (XLA's compile options) can be called inside a user's ``jax.jit``
+    (as the Pareto notebook does), where ``jax.jit`` refuses compiler options."""
+
+    def loss(free, roads):
+        value = jnp.sum((free["x"] - 1.0) ** 2)
+        return value, {t: value for t in TERMS}
+
+    raw = {"x": jnp.asarray([0.0, 3.0])}
+    optimiser = make_optimiser(OptimiserSpec())
+    step = make_step(loss, optimiser, lambda key: jnp.zeros(()))
+    outer = jax.jit(lambda r, s: step(r, s, jax.random.PRNGKey(0), 1))
+    new_raw, _, info = outer(raw, optimiser.init(raw))
+    assert not bool(info["skipped"])
+    assert float(loss(new_raw, None)[0]) < float(loss(raw, None)[0])
 
 
 @pytest.mark.parametrize("broken", ["value", "gradient"])
