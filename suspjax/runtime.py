@@ -74,10 +74,11 @@ def limit_cpu_threads(threads: int) -> int:
 
 #: XLA:CPU options for a program whose compile time matters more than a few per cent of its
 #: run time: XLA's classic LLVM IR emitters instead of its MLIR fusion emitters. The tuning
-#: step (16 roads × 3 s, value and gradient, adam) compiles 1.3–1.4× faster (its XLA part
-#: 3.5–4.0 → 2.3–2.5 s) and runs 0–6 % slower (docs/PERFORMANCE.md, attempt 48).
+#: step (16 roads × 3 s, value and gradient, adam) compiles 1.3× faster
+#: (``benchmarks/gradient.py``: 5.8 → 4.4 s) and runs up to ≈ 4 % slower
+#: (docs/PERFORMANCE.md, attempt 48).
 FAST_COMPILE_CPU = {"xla_cpu_use_fusion_emitters": False}
-_OPTION = "xla_cpu_use_fusion_emitters"
+(_OPTION,) = FAST_COMPILE_CPU
 
 
 def fast_compile_options() -> dict | None:

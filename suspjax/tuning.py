@@ -119,7 +119,7 @@ def make_step(
         compiler_options: XLA options for compiling the step: ``None`` (default) XLA's
             (or ``XLA_FLAGS``'s); ``"auto"`` those of
             :func:`suspjax.runtime.fast_compile_options` (on CPU a compile ≈ 1.3× faster for
-            a step ≈ 4 % slower: the step is compiled once and run ≈ 150 times; what
+            a step up to ≈ 4 % slower: the step is compiled once and run ≈ 150 times; what
             :func:`tune` asks for); or a dict as ``jax.jit``'s ``compiler_options``. Only a
             top-level caller may ask for options: ``jax.jit`` refuses them on a jit nested
             in another (a step called inside a user's jitted function needs ``None``).

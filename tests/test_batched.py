@@ -423,12 +423,12 @@ def test_bad_arguments_are_refused():
         fast.front_axle(trig="table")
     with pytest.raises(ValueError, match="stack_corners"):
         fast.fuzzy_controller(stack_corners="yes")
+    zeros = jnp.zeros((1, 11, 2))
     for option, match in (
         ({"outputs": ("nope",)}, "unknown output"),
         ({"checkpoint": "steps"}, "checkpoint='steps' is not one of"),
     ):
         with pytest.raises(ValueError, match=match):
-            zeros = jnp.zeros((1, 11, 2))
             fast.simulate(fast.front_axle(), vehicle, fast.passive(), (), zeros, DT, **option)
     with pytest.raises(ValueError, match="adjoint=True supports only"):
         fast.front_axle(adjoint=True, linear=True)

@@ -65,8 +65,8 @@ def with_derivative(x, sin_x, cos_x):
     """``(sin_x, cos_x)``, given as the sine and cosine of ``x``, with the derivative
     ``(cos_x dx, −sin_x dx)``. The batched core passes its fenced values (see
     :func:`suspjax.fast.simulate`): the backward pass then reads the materialised ``sin``/``cos``
-    instead of recomputing the polynomials in its consumers (gradient −2.5 %,
-    docs/PERFORMANCE.md, attempts 40, 49). The tangents of ``sin_x``, ``cos_x`` (which
+    instead of recomputing the polynomials in its consumers (gradient −2 %,
+    docs/PERFORMANCE.md, attempts 40, 50). The tangents of ``sin_x``, ``cos_x`` (which
     equal it) are not read, so reverse mode does not compute them; higher derivatives go
     through them and stay exact."""
     return sin_x, cos_x

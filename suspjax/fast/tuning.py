@@ -32,9 +32,9 @@ def make_loss(
     :func:`suspjax.fast.simulate` (``chunk``, ``checkpoint``, ``block_size`` ...).
 
     ``checkpoint`` defaults to ``"adjoint"`` here (``simulate``'s default is ``"step"``):
-    the same carry-only memory, and the gradient's forward pass runs the plain primal step;
-    the tuning step of configs/front_axle.yaml runs 5–7 % faster (docs/PERFORMANCE.md,
-    attempts 35, 50)."""
+    the same carry-only memory, and the gradient's forward pass runs the plain primal step:
+    the front-axle tuning gradient 6 % faster (``benchmarks/gradient.py --cpu-threads 1``,
+    interleaved rows; docs/PERFORMANCE.md, attempts 35, 51)."""
     options = {"checkpoint": "adjoint", **options}
     _, fixed = split(tunable.raw, tunable.free)
 
