@@ -380,6 +380,26 @@ def test_fast_roads_equal_iso8608_batch():
         fast_roads.iso8608_batch(0, 1.0, DT, 2, tracks="sideways")
 
 
+def test_wk_filter_as_one_linear_map():
+    """The Wk sections as one map (``x' = A x + b u``, ``y = g.x + h u``: the small-batch
+    form of suspjax.fast) filter a signal as scipy's ``sosfilt`` does with the same
+    digital sections, and ``A`` is block lower triangular (a cascade)."""
+    import scipy.signal
+
+    from suspjax.fast.core import _wk_matrices
+    from suspjax.iso2631 import _normal_form, wk_sos
+
+    a, b, g, h = _wk_matrices(_normal_form(DT))
+    signal = np.random.default_rng(3).normal(size=4000)
+    x, out = np.zeros(len(b)), np.empty_like(signal)
+    for k, u in enumerate(signal):
+        out[k] = g @ x + h * u
+        x = a @ x + b * u
+    expected = scipy.signal.sosfilt(wk_sos(DT), signal)
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12 * np.max(np.abs(expected)))
+    assert np.count_nonzero(np.triu(a, 2)) == 0  # section i reads sections < i only
+
+
 def test_sincos_accuracy_and_gradient():
     x = jnp.linspace(-40.0, 40.0, 20001)
     s, c = jax.jit(sincos)(x)

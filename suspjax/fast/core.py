@@ -303,34 +303,74 @@ def _ct_fence_bwd(one, ct):
 _ct_fence.defvjp(_ct_fence_fwd, _ct_fence_bwd)
 
 
-@partial(jax.custom_vjp, nondiff_argnums=(0,))
-def _recomputed(fn, consts, carry, xs):
+@partial(jax.custom_vjp, nondiff_argnums=(0, 1))
+def _recomputed(fn, fn_bwd, consts, consts_bwd, carry, xs):
     return fn(carry, xs, *consts)
 
 
-def _recomputed_fwd(fn, consts, carry, xs):
-    return fn(carry, xs, *consts), (consts, carry, xs)
+@jax.custom_jvp
+def _forward_fence(one, value):
+    """``value / one``: a fence in the forward pass only. Its tangent is the input's, so the
+    cotangent is not divided by ``one`` and XLA may fuse it into its consumers (attempt 56:
+    for the RK4 stage derivatives and the step's signals the gradient is 6 % faster; for
+    the plant's own fences, sin/cos and forces, it is slower, so those keep the division)."""
+    return value / one
 
 
-def _recomputed_bwd(fn, res, ct):
-    consts, carry, xs = res
-    _, vjp = jax.vjp(lambda c, x, k: fn(c, x, *k), carry, xs, consts)
+@_forward_fence.defjvp
+def _forward_fence_jvp(primals, tangents):
+    one, value = primals
+    return value / one, tangents[1]  # d(v / 1) = dv: `one` is a constant 1
+
+
+def _stackable(values):
+    return (
+        isinstance(values, tuple)
+        and len(values) > 1
+        and all(v.shape == values[0].shape and v.dtype == values[0].dtype for v in values)
+    )
+
+
+def _recomputed_fwd(fn, fn_bwd, consts, consts_bwd, carry, xs):
+    saved = carry
+    # The plant state (the carry's first entry) is saved as one stacked array: one store
+    # per step instead of one per state variable (attempt 55: gradient -1 %).
+    if _stackable(carry[0]):
+        saved = (jnp.stack(carry[0]),) + tuple(carry[1:])
+    return fn(carry, xs, *consts), (consts, consts_bwd, saved, xs)
+
+
+def _recomputed_bwd(fn, fn_bwd, res, ct):
+    consts, consts_bwd, carry, xs = res
+    if not isinstance(carry[0], tuple):  # stacked by _recomputed_fwd
+        carry = (tuple(carry[0]),) + tuple(carry[1:])
+    _, vjp = jax.vjp(lambda c, x, k: fn_bwd(c, x, *k), carry, xs, consts_bwd)
     ct_carry, ct_xs, ct_consts = vjp(ct)
-    return ct_consts, ct_carry, ct_xs
+    # consts and consts_bwd hold the same closed-over values: the cotangent goes to one
+    return jax.tree_util.tree_map(_zero_cotangent, consts), ct_consts, ct_carry, ct_xs
+
+
+def _zero_cotangent(x):
+    if jnp.issubdtype(x.dtype, jnp.inexact):
+        return jnp.zeros_like(x)
+    return np.zeros(x.shape, jax.dtypes.float0)
 
 
 _recomputed.defvjp(_recomputed_fwd, _recomputed_bwd)
 
 
-def _primal_forward(step):
+def _primal_forward(step, step_bwd=None):
     """``step`` stored as ``jax.checkpoint`` stores it (the carry), but whose forward in
     reverse mode is the plain primal: under ``jax.checkpoint`` the forward pass runs the
     JVP-traced step, i.e. the custom-VJP rules' forward forms (the fuzzy inference's
-    residual form), ≈ 1.7× the forward's operations (attempt 35)."""
+    residual form), ≈ 1.7× the forward's operations (attempt 35). The backward pass
+    differentiates ``step_bwd`` (default ``step``), which must compute the same function:
+    it may place its fences differently for the recompute (attempt 57)."""
 
     def wrapped(carry, xs):
         fn, consts = jax.closure_convert(step, carry, xs)
-        return _recomputed(fn, tuple(consts), carry, xs)
+        fb, consts_b = jax.closure_convert(step_bwd or step, carry, xs)
+        return _recomputed(fn, fb, tuple(consts), tuple(consts_b), carry, xs)
 
     return wrapped
 
@@ -347,6 +387,29 @@ def _skip_steps(skip, dt, n_steps, what):
             f"{n_steps} samples"
         )
     return k0
+
+
+def _wk_matrices(sections):
+    """The cascade of normal-form sections as one linear map (float64):
+    ``x' = A x + b u``, ``y = g . x + h u``."""
+    n = 2 * len(sections)
+    a = np.zeros((n, n))
+    b = np.zeros(n)
+    g = np.zeros(n)  # u_i = g . x + h u, the input of section i
+    h = 1.0
+    for i, (sigma, omega, c1, c2, d) in enumerate(sections):
+        j = 2 * i
+        a[j] += g
+        b[j] += h
+        a[j, j] += sigma
+        a[j, j + 1] -= omega
+        a[j + 1, j] += omega
+        a[j + 1, j + 1] += sigma
+        g = d * g
+        g[j] += c1
+        g[j + 1] += c2
+        h = d * h
+    return a, b, g, h
 
 
 class _Options(NamedTuple):
@@ -429,6 +492,7 @@ def _simulate_block(
         has_roll=has_roll,
     )
     sections = _normal_form(float(dt))
+    wk_maps = _wk_matrices(sections)
     # Small batches are bound by the number of kernels per step, not their width (as the
     # fuzzy controller's stack_corners): filter the corners' accelerations as one array.
     stack_wk = n_c > 1 and (
@@ -444,10 +508,16 @@ def _simulate_block(
     def fence_fn(values):
         return tuple(v / one for v in values)
 
+    def forward_fence_fn(values):
+        return tuple(_forward_fence(one, v) for v in values)
+
     def ct_fence_fn(values):
         return _ct_fence(one, tuple(values))
 
-    def step(carry, xs):
+    def step(carry, xs, recompute=False):
+        # recompute: the step as the backward pass of checkpoint="adjoint" re-runs it (the
+        # same function), with no fences on the RK4 stage derivatives (attempt 57: gradient
+        # -3 %) and the Wk filter as one linear map (attempt 54)
         state, ctrl_state, held, wk_state, acc, first_bad = carry
         r0, r_half, r1, k = xs
         r0, r_half, r1 = (tuple(r[c] for c in range(n_c)) for r in (r0, r_half, r1))
@@ -463,7 +533,9 @@ def _simulate_block(
             command = cz(command)
         sig = model.signals(vehicle, state, command, r0, fz, aux)
         if use_fence:
-            sig = {k: fz(v) if isinstance(v, tuple) else fz((v,))[0] for k, v in sig.items()}
+            # forward-only fences here and on the stage derivatives (attempt 56)
+            ff = forward_fence_fn
+            sig = {k: ff(v) if isinstance(v, tuple) else ff((v,))[0] for k, v in sig.items()}
         wk_in = sig["body_acc"]
         if stack_wk:  # one filter over the corners side by side: half the operations
             wk_in = (jnp.concatenate(wk_in),)
@@ -471,9 +543,21 @@ def _simulate_block(
         # one kernel writes it per step (forward -11 %, gradient -8 % at 16 roads, run 6).
         wk_out, new_wk = [], []
         for c in range(len(wk_in)):
-            u, rows = wk_in[c], []
+            u, x = wk_in[c], wk_state[c]
+            if recompute:
+                # The sections as one linear map over the whole state array: its backward
+                # is two reductions, where the row form's is a sum of one padded array
+                # per row, each evaluated at every element (attempt 54: gradient -3 %).
+                # Not in the forward: 8 x 8 products per road cost 17 % at 64 roads.
+                a_m, b_v, g_v, h_s = (jnp.asarray(m, dtype) for m in wk_maps)
+                wk_out.append(jnp.sum(g_v[:, None] * x, axis=0) + h_s * u)
+                new_wk.append(
+                    jnp.sum(a_m[:, :, None] * x[None, :, :], axis=1) + b_v[:, None] * u[None, :]
+                )
+                continue
+            rows = []
             for i, (sigma, omega, c1, c2, d) in enumerate(sections):
-                x1, x2 = wk_state[c][2 * i], wk_state[c][2 * i + 1]
+                x1, x2 = x[2 * i], x[2 * i + 1]
                 y = c1 * x1 + c2 * x2 + d * u
                 rows += [sigma * x1 - omega * x2 + u, omega * x1 + sigma * x2]
                 u = y
@@ -497,7 +581,8 @@ def _simulate_block(
                 one if use_fence else None, vehicle, state, command, (r0, r_half, r1), dt
             )
         else:
-            new_state = rk4(derivative, state, dt, r0, r_half, r1, fence=fz, ct_fence=cz)
+            stage_fence = forward_fence_fn if use_fence and not recompute else None
+            new_state = rk4(derivative, state, dt, r0, r_half, r1, fence=stage_fence, ct_fence=cz)
         ys = {name: sig[name] for name in outputs}
         return (new_state, ctrl_state, command, new_wk, acc, first_bad), ys
 
@@ -505,7 +590,7 @@ def _simulate_block(
     if checkpoint in ("step", "both"):
         step_fn = jax.checkpoint(step, prevent_cse=False)
     elif checkpoint == "adjoint":
-        step_fn = _primal_forward(step)
+        step_fn = _primal_forward(step, partial(step, recompute=True))
 
     def run_steps(carry, start, length):
         seg = jax.lax.dynamic_slice_in_dim(roads, 2 * start, 2 * length + 1, axis=1)
