@@ -509,6 +509,8 @@ def _simulate_block(
         return tuple(v / one for v in values)
 
     def forward_fence_fn(values):
+        if batch > STACK_BELOW:  # wide kernels: recomputed cotangents cost (1 024 roads: +29 %)
+            return fence_fn(values)
         return tuple(_forward_fence(one, v) for v in values)
 
     def ct_fence_fn(values):
@@ -590,7 +592,9 @@ def _simulate_block(
     if checkpoint in ("step", "both"):
         step_fn = jax.checkpoint(step, prevent_cse=False)
     elif checkpoint == "adjoint":
-        step_fn = _primal_forward(step, partial(step, recompute=True))
+        # kernel-bound small batches only: at 1 024 roads the unfenced recompute is 2x slower
+        small = batch <= STACK_BELOW
+        step_fn = _primal_forward(step, partial(step, recompute=True) if small else None)
 
     def run_steps(carry, start, length):
         seg = jax.lax.dynamic_slice_in_dim(roads, 2 * start, 2 * length + 1, axis=1)
