@@ -225,6 +225,9 @@ def main():
             ],
         )
     ]
+    # the target's own pair (issue 7: gradient <= 3x forward), alone: the five-program
+    # rotation above also measures each program after a different one (run 8)
+    ab.append(interleaved(small, [("make_loss defaults", defaults)], repeats=11))
     steps = [tuning_step_compile(kind) for kind in ("fast", "per-road")]
     # XLA's defaults against the classic emitters (make_step's "auto"), alternately
     for options in ("auto", None, "auto", None):

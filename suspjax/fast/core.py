@@ -312,8 +312,9 @@ def _recomputed(fn, fn_bwd, consts, consts_bwd, carry, xs):
 def _forward_fence(one, value):
     """``value / one``: a fence in the forward pass only. Its tangent is the input's, so the
     cotangent is not divided by ``one`` and XLA may fuse it into its consumers (attempt 56:
-    for the RK4 stage derivatives and the step's signals the gradient is 6 % faster; for
-    the plant's own fences, sin/cos and forces, it is slower, so those keep the division)."""
+    for the RK4 stage derivatives and the step's signals the gradient at 16 roads is 6 %
+    faster; for the plant's own fences, sin/cos and forces, it is slower, so those keep the
+    division; used for batches of at most STACK_BELOW roads)."""
     return value / one
 
 
