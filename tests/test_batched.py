@@ -381,9 +381,10 @@ def test_fast_roads_equal_iso8608_batch():
 
 
 def test_wk_filter_as_one_linear_map():
-    """The Wk sections as one map (``x' = A x + b u``, ``y = g.x + h u``: the small-batch
-    form of suspjax.fast) filter a signal as scipy's ``sosfilt`` does with the same
-    digital sections, and ``A`` is block lower triangular (a cascade)."""
+    """The Wk sections as one map (``x' = A x + b u``, ``y = g.x + h u``: suspjax.fast's
+    form in the backward recompute of small batches) filter a signal as scipy's
+    ``sosfilt`` does with the same digital sections, and ``A`` is block lower triangular
+    (a cascade)."""
     import scipy.signal
 
     from suspjax.fast.core import _wk_matrices

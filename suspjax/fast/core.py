@@ -370,7 +370,9 @@ def _primal_forward(step, step_bwd=None):
 
     def wrapped(carry, xs):
         fn, consts = jax.closure_convert(step, carry, xs)
-        fb, consts_b = jax.closure_convert(step_bwd or step, carry, xs)
+        fb, consts_b = (
+            (fn, consts) if step_bwd is None else jax.closure_convert(step_bwd, carry, xs)
+        )
         return _recomputed(fn, fb, tuple(consts), tuple(consts_b), carry, xs)
 
     return wrapped
@@ -493,12 +495,11 @@ def _simulate_block(
         has_roll=has_roll,
     )
     sections = _normal_form(float(dt))
-    wk_maps = _wk_matrices(sections)
     # Small batches are bound by the number of kernels per step, not their width (as the
-    # fuzzy controller's stack_corners): filter the corners' accelerations as one array.
-    stack_wk = n_c > 1 and (
-        stack_corners is True or (stack_corners == "auto" and batch <= STACK_BELOW)
-    )
+    # fuzzy controller's stack_corners): filter the corners' accelerations as one array, and
+    # shape the gradient for launches (forward-only fences, the recompute of attempt 57).
+    small = batch <= STACK_BELOW
+    stack_wk = n_c > 1 and (stack_corners is True or (stack_corners == "auto" and small))
     use_fence = fence
     use_ct_fence = fence and grad_fence
     # A runtime 1 (XLA cannot fold it): dividing by it is an identity in value that XLA
@@ -510,9 +511,12 @@ def _simulate_block(
         return tuple(v / one for v in values)
 
     def forward_fence_fn(values):
-        if batch > STACK_BELOW:  # wide kernels: recomputed cotangents cost (1 024 roads: +29 %)
+        if not small:  # wide kernels: recomputed cotangents cost (1 024 roads: +29 %)
             return fence_fn(values)
         return tuple(_forward_fence(one, v) for v in values)
+
+    # the Wk sections as one linear map, for the recompute (attempt 54)
+    wk_map = tuple(jnp.asarray(m, dtype) for m in _wk_matrices(sections))
 
     def ct_fence_fn(values):
         return _ct_fence(one, tuple(values))
@@ -552,7 +556,7 @@ def _simulate_block(
                 # is two reductions, where the row form's is a sum of one padded array
                 # per row, each evaluated at every element (attempt 54: gradient -3 %).
                 # Not in the forward: 8 x 8 products per road cost 17 % at 64 roads.
-                a_m, b_v, g_v, h_s = (jnp.asarray(m, dtype) for m in wk_maps)
+                a_m, b_v, g_v, h_s = wk_map
                 wk_out.append(jnp.sum(g_v[:, None] * x, axis=0) + h_s * u)
                 new_wk.append(
                     jnp.sum(a_m[:, :, None] * x[None, :, :], axis=1) + b_v[:, None] * u[None, :]
@@ -594,7 +598,6 @@ def _simulate_block(
         step_fn = jax.checkpoint(step, prevent_cse=False)
     elif checkpoint == "adjoint":
         # kernel-bound small batches only: at 1 024 roads the unfenced recompute is 2x slower
-        small = batch <= STACK_BELOW
         step_fn = _primal_forward(step, partial(step, recompute=True) if small else None)
 
     def run_steps(carry, start, length):
