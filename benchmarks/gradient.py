@@ -236,6 +236,16 @@ def main():
     if not OPTS["quick"]:
         big = roads(1024, 5.0)
         rows.append(measure("fast (checkpoint=both)", "fast", big, repeats=2, checkpoint="both"))
+        # make_loss's defaults at this batch (the split parameters of pack_params="auto")
+        rows.append(
+            measure(
+                "fast, checkpoint=adjoint (make_loss's defaults)",
+                "fast",
+                big,
+                repeats=2,
+                checkpoint="adjoint",
+            )
+        )
         rows.append(
             measure(
                 "fast, pack_params (checkpoint=both)",

@@ -18,7 +18,7 @@ from suspjax.controllers.passive import passive
 from suspjax.controllers.skyhook import SkyhookParams, skyhook
 from suspjax.cost import CostReferences, CostSpec, CostWeights, cost_terms
 from suspjax.fast import roads as fast_roads
-from suspjax.fast.controllers import centre_average, pack_fuzzy
+from suspjax.fast.controllers import STACK_BELOW, centre_average, pack_fuzzy
 from suspjax.fast.trig import sincos, with_derivative
 from suspjax.fast.tuning import make_loss as fast_loss
 from suspjax.models import front_axle, quarter_car
@@ -185,6 +185,17 @@ def test_quarter_car_skyhook_and_divergence():
             np.testing.assert_array_equal(got.divergence_step, ref[0].divergence_step)
 
 
+def _away_from_seed(tunable, seed: int):
+    """``tunable.raw`` moved by 0.3 × a standard normal per entry, and the keys drawn."""
+    leaves, treedef = jax.tree_util.tree_flatten(tunable.raw)
+    keys = jax.random.split(jax.random.PRNGKey(seed), len(leaves))
+    point = jax.tree_util.tree_unflatten(
+        treedef,
+        [x + 0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)],
+    )
+    return point, keys
+
+
 def test_tuning_gradient_matches_per_road():
     """The gradient of the batched tuning loss (hand-written fuzzy backward, corners stacked;
     packed or split parameters, autodiff or hand-derived plant adjoint, ``checkpoint``
@@ -195,11 +206,7 @@ def test_tuning_gradient_matches_per_road():
     groups = ("centres", "widths", "rule_outputs", "output_gain", "input_scaling")
     tunable = fuzzy_tunable(fuzzy.thesis_params(), groups)
     leaves, treedef = jax.tree_util.tree_flatten(tunable.raw)
-    keys = jax.random.split(jax.random.PRNGKey(5), len(leaves))
-    point = jax.tree_util.tree_unflatten(
-        treedef,
-        [x + 0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)],
-    )
+    point, keys = _away_from_seed(tunable, 5)
     spec = SPEC._replace(skip=SKIP)
     ref_loss = make_loss(model, fuzzy.fuzzy_controller(), tunable, vehicle, DT, spec)
     new_loss = fast_loss(fast.front_axle(), fast.fuzzy_controller(), tunable, vehicle, DT, spec)
@@ -245,6 +252,35 @@ def test_tuning_gradient_matches_per_road():
         )
     )
     np.testing.assert_allclose(along, central, rtol=1e-5)
+
+
+def test_wide_batch_gradient_matches_per_road():
+    """Above STACK_BELOW roads make_loss's reverse mode changes layout (docs/PERFORMANCE.md,
+    attempts 60-61): the Wk filters' state as separate rows and the recompute reading
+    per-road copies of the FLC's parameters. Its gradient equals the per-road tuner's."""
+    model, vehicle = front_axle(), front_axle().default_params()
+    n = STACK_BELOW + 4
+    t = roads.time_grid(0.15, DT)
+    road_batch = roads.iso8608_batch(
+        jax.random.PRNGKey(3),
+        t,
+        n,
+        road_class="E",
+        speed=20.0,
+        n_wheels=2,
+        n_components=16,
+        tracks="correlated",
+        correlation=0.5,
+    )
+    tunable = fuzzy_tunable(fuzzy.thesis_params(), FAMILY_GROUPS["fuzzy"])
+    point, _ = _away_from_seed(tunable, 6)
+    spec = SPEC._replace(skip=SKIP)
+    ref_loss = make_loss(model, fuzzy.fuzzy_controller(), tunable, vehicle, DT, spec)
+    want = jax.jit(jax.grad(lambda p: ref_loss(p, road_batch)[0]))(point)
+    loss = fast_loss(fast.front_axle(), fast.fuzzy_controller(), tunable, vehicle, DT, spec)
+    got = jax.jit(jax.grad(lambda p: loss(p, road_batch)[0]))(point)
+    for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(want), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-9 * float(np.max(np.abs(b))))
 
 
 def test_hand_written_fuzzy_backward_equals_autodiff():

@@ -303,6 +303,25 @@ def _ct_fence_bwd(one, ct):
 _ct_fence.defvjp(_ct_fence_fwd, _ct_fence_bwd)
 
 
+@jax.custom_vjp
+def _unstack(x):
+    """The rows of ``x``, whose cotangent is one stacked array: the transpose of reading
+    rows ``x[i]`` is otherwise a sum of one padded array per row, each evaluated at every
+    element (``n`` x the work; attempt 60: 16 roads ``checkpoint="step"`` -4 %)."""
+    return tuple(x[i] for i in range(x.shape[0]))
+
+
+def _unstack_fwd(x):
+    return _unstack(x), None
+
+
+def _unstack_bwd(_, cts):
+    return (jnp.stack(cts),)
+
+
+_unstack.defvjp(_unstack_fwd, _unstack_bwd)
+
+
 @partial(jax.custom_vjp, nondiff_argnums=(0, 1))
 def _recomputed(fn, fn_bwd, consts, consts_bwd, carry, xs):
     return fn(carry, xs, *consts)
@@ -521,10 +540,27 @@ def _simulate_block(
     def ct_fence_fn(values):
         return _ct_fence(one, tuple(values))
 
+    # Wide batches: the recompute reads the controller's parameters as per-road copies
+    # (the layout of batch_params) made once outside the loop, so reverse mode accumulates
+    # their cotangents per road in the backward's carry and reduces them once, instead of
+    # reducing one per shared parameter and step (XLA:CPU splits each into a reduce-window
+    # and a reduce: two launches; attempt 61). The forward reads the shared values.
+    per_road = not small and checkpoint == "adjoint" and not batch_params
+    params_roads = None
+    if per_road:
+        params_roads = controller.prepared(
+            jax.tree_util.tree_map(
+                lambda x: jnp.broadcast_to(jnp.asarray(x)[..., None], jnp.shape(x) + (batch,)),
+                controller_params,
+            )
+        )
+
     def step(carry, xs, recompute=False):
         # recompute: the step as the backward pass of checkpoint="adjoint" re-runs it (the
-        # same function), with no fences on the RK4 stage derivatives (attempt 57: gradient
-        # -3 %) and the Wk filter as one linear map (attempt 54)
+        # same function). Small batches: no fences on the RK4 stage derivatives (attempt 57:
+        # gradient -3 %) and the Wk filter as one linear map (attempt 54); wide ones: the
+        # per-road parameter copies.
+        lean = recompute and small
         state, ctrl_state, held, wk_state, acc, first_bad = carry
         r0, r_half, r1, k = xs
         r0, r_half, r1 = (tuple(r[c] for c in range(n_c)) for r in (r0, r_half, r1))
@@ -534,7 +570,8 @@ def _simulate_block(
             state, held = cz(state), cz(held)
         aux = model.prepare(vehicle, state, fz)
         obs = _observation(model.signals(vehicle, state, held, r0, fz, aux), n_c)
-        command, ctrl_state = controller.apply(params, obs, ctrl_state)
+        ctrl_params = params_roads if recompute and per_road else params
+        command, ctrl_state = controller.apply(ctrl_params, obs, ctrl_state)
         command = tuple(jnp.asarray(u, dtype) for u in command)
         if cz is not None:
             command = cz(command)
@@ -547,11 +584,12 @@ def _simulate_block(
         if stack_wk:  # one filter over the corners side by side: half the operations
             wk_in = (jnp.concatenate(wk_in),)
         # Each filter's state is one (2 n_sections, width) array, not 2 n_sections arrays:
-        # one kernel writes it per step (forward -11 %, gradient -8 % at 16 roads, run 6).
+        # one kernel writes it per step (forward -11 %, gradient -8 % at 16 roads, run 6);
+        # separate rows in the reverse-mode layouts of wide batches (wk0 below).
         wk_out, new_wk = [], []
         for c in range(len(wk_in)):
             u, x = wk_in[c], wk_state[c]
-            if recompute:
+            if lean:
                 # The sections as one linear map over the whole state array: its backward
                 # is two reductions, where the row form's is a sum of one padded array
                 # per row, each evaluated at every element (attempt 54: gradient -3 %).
@@ -563,13 +601,14 @@ def _simulate_block(
                 )
                 continue
             rows = []
+            xr = x if isinstance(x, tuple) else _unstack(x)
             for i, (sigma, omega, c1, c2, d) in enumerate(sections):
-                x1, x2 = x[2 * i], x[2 * i + 1]
+                x1, x2 = xr[2 * i], xr[2 * i + 1]
                 y = c1 * x1 + c2 * x2 + d * u
                 rows += [sigma * x1 - omega * x2 + u, omega * x1 + sigma * x2]
                 u = y
             wk_out.append(u)
-            new_wk.append(jnp.stack(rows))
+            new_wk.append(tuple(rows) if isinstance(x, tuple) else jnp.stack(rows))
         new_wk = tuple(new_wk)
         if stack_wk:
             wk_out = [wk_out[0][c * batch : (c + 1) * batch] for c in range(n_c)]
@@ -588,7 +627,7 @@ def _simulate_block(
                 one if use_fence else None, vehicle, state, command, (r0, r_half, r1), dt
             )
         else:
-            stage_fence = forward_fence_fn if use_fence and not recompute else None
+            stage_fence = forward_fence_fn if use_fence and not lean else None
             new_state = rk4(derivative, state, dt, r0, r_half, r1, fence=stage_fence, ct_fence=cz)
         ys = {name: sig[name] for name in outputs}
         return (new_state, ctrl_state, command, new_wk, acc, first_bad), ys
@@ -597,8 +636,8 @@ def _simulate_block(
     if checkpoint in ("step", "both"):
         step_fn = jax.checkpoint(step, prevent_cse=False)
     elif checkpoint == "adjoint":
-        # kernel-bound small batches only: at 1 024 roads the unfenced recompute is 2x slower
-        step_fn = _primal_forward(step, partial(step, recompute=True) if small else None)
+        recompute = small or per_road
+        step_fn = _primal_forward(step, partial(step, recompute=True) if recompute else None)
 
     def run_steps(carry, start, length):
         seg = jax.lax.dynamic_slice_in_dim(roads, 2 * start, 2 * length + 1, axis=1)
@@ -625,6 +664,12 @@ def _simulate_block(
     wk0 = tuple(
         jnp.zeros((2 * len(sections), wk_width), dtype) for _ in range(1 if stack_wk else n_c)
     )
+    if not small and checkpoint in ("adjoint", "both", "chunk"):
+        # Wide batches in a reverse-mode layout: each filter's state as separate rows. The
+        # cotangent of a stacked state's row reads is a stacked array the backward has to
+        # assemble per step (1 024 roads: gradient -14 %, attempt 60); the forward is
+        # ≈ 3 % faster stacked, so simulate's default ("step") keeps it stacked.
+        wk0 = tuple(tuple(w) for w in wk0)
     carry = (
         model.initial_state(batch, dtype),
         controller.init(params),
@@ -747,7 +792,10 @@ def simulate(
             pass in reverse mode runs the plain primal step, not its JVP-traced form (whose
             custom-VJP rules compute their residuals: 1.7× the forward's operations), and the
             backward applies ``jax.vjp`` of the recomputed step (docs/PERFORMANCE.md,
-            attempt 35).
+            attempt 35). Above ``STACK_BELOW`` roads, ``"adjoint"``, ``"both"`` and
+            ``"chunk"`` carry the Wk filters' state as separate rows, and ``"adjoint"``'s
+            recompute reads per-road copies of the controller's parameters, so their
+            cotangents are reduced once, not per step (attempts 60-61).
         unroll: inner-scan unroll factor.
         fence: compute each shared intermediate of the step once (see below).
         stack_corners: filter the corners' accelerations (ISO 2631 Wk) as one
