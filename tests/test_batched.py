@@ -346,6 +346,30 @@ def test_vehicle_gradient_with_chunk_checkpoints():
         np.testing.assert_allclose(got[name], want[name], rtol=1e-9, err_msg=name)
 
 
+def test_forward_mode_through_simulate():
+    """simulate's default path holds no custom-VJP rule (checkpoint "step", a controller
+    without one), so forward mode works: ``jax.jvp`` of the Wk-weighted acceleration along
+    the roads' scale equals a float64 central difference (a custom-VJP read of the Wk
+    state's rows once broke this: docs/PERFORMANCE.md, attempt 60)."""
+    vehicle = front_axle().default_params()
+    road_batch = _roads(2, duration=0.25)
+    gain = SkyhookParams(jnp.asarray(1500.0))
+
+    def wk_rms(scale):
+        result = fast.simulate(
+            fast.front_axle(), vehicle, fast.skyhook(), gain, road_batch * scale, DT, skip=SKIP
+        )
+        return result.metrics["rms_body_acc_wk_left"]
+
+    scale = jnp.asarray(1.0)
+    _, tangent = jax.jit(lambda s: jax.jvp(wk_rms, (s,), (jnp.ones_like(s),)))(scale)
+    value = jax.jit(wk_rms)
+    h = 1e-6
+    central = (value(scale + h) - value(scale - h)) / (2 * h)
+    assert np.all(np.abs(np.asarray(tangent)) > 0)
+    np.testing.assert_allclose(tangent, central, rtol=1e-6)
+
+
 def test_skyhook_and_passive_rates_gradient_on_the_front_axle():
     """The tuning gradient of skyhook's gain and the passive rates (the groups
     ``python -m suspjax.tune`` tunes on the batched core) equals the per-road tuner's."""

@@ -303,25 +303,6 @@ def _ct_fence_bwd(one, ct):
 _ct_fence.defvjp(_ct_fence_fwd, _ct_fence_bwd)
 
 
-@jax.custom_vjp
-def _unstack(x):
-    """The rows of ``x``, whose cotangent is one stacked array: the transpose of reading
-    rows ``x[i]`` is otherwise a sum of one padded array per row, each evaluated at every
-    element (``n`` x the work; attempt 60: 16 roads ``checkpoint="step"`` -4 %)."""
-    return tuple(x[i] for i in range(x.shape[0]))
-
-
-def _unstack_fwd(x):
-    return _unstack(x), None
-
-
-def _unstack_bwd(_, cts):
-    return (jnp.stack(cts),)
-
-
-_unstack.defvjp(_unstack_fwd, _unstack_bwd)
-
-
 @partial(jax.custom_vjp, nondiff_argnums=(0, 1))
 def _recomputed(fn, fn_bwd, consts, consts_bwd, carry, xs):
     return fn(carry, xs, *consts)
@@ -601,9 +582,8 @@ def _simulate_block(
                 )
                 continue
             rows = []
-            xr = x if isinstance(x, tuple) else _unstack(x)
             for i, (sigma, omega, c1, c2, d) in enumerate(sections):
-                x1, x2 = xr[2 * i], xr[2 * i + 1]
+                x1, x2 = x[2 * i], x[2 * i + 1]
                 y = c1 * x1 + c2 * x2 + d * u
                 rows += [sigma * x1 - omega * x2 + u, omega * x1 + sigma * x2]
                 u = y
