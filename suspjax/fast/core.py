@@ -515,8 +515,8 @@ def _simulate_block(
             return fence_fn(values)
         return tuple(_forward_fence(one, v) for v in values)
 
-    # the Wk sections as one linear map, for the recompute (attempt 54)
-    wk_map = tuple(jnp.asarray(m, dtype) for m in _wk_matrices(sections))
+    # the Wk sections as one linear map, for the small batches' recompute (attempt 54)
+    wk_map = tuple(jnp.asarray(m, dtype) for m in _wk_matrices(sections)) if small else None
 
     def ct_fence_fn(values):
         return _ct_fence(one, tuple(values))
@@ -616,8 +616,9 @@ def _simulate_block(
     if checkpoint in ("step", "both"):
         step_fn = jax.checkpoint(step, prevent_cse=False)
     elif checkpoint == "adjoint":
-        recompute = small or per_road
-        step_fn = _primal_forward(step, partial(step, recompute=True) if recompute else None)
+        # a recompute variant for small batches (lean) and wide ones with per-road copies
+        variant = small or per_road
+        step_fn = _primal_forward(step, partial(step, recompute=True) if variant else None)
 
     def run_steps(carry, start, length):
         seg = jax.lax.dynamic_slice_in_dim(roads, 2 * start, 2 * length + 1, axis=1)
