@@ -28,6 +28,7 @@ JOBS = [
     ("peers.py", []),
     ("gradient.py", []),
     ("gradient.py", ["--cpu-threads", "1"]),
+    ("gradient_scaling.py", ["--cpu-threads", "1"]),
     ("tuning.py", []),
     ("derivative_free.py", []),
 ]
@@ -57,6 +58,7 @@ def summary() -> str:
     cl, nf, dev = load("closed_loop"), load("closed_loop_flag"), load("closed_loop_2dev")
     one, procs = load("closed_loop_1thread"), load("closed_loop_2proc")
     grad_one = load("gradient_1thread")
+    scaling = load("gradient_scaling_1thread") or load("gradient_scaling")
     peers, grad, tun, dfo, ceil = (
         load(n) for n in ("peers", "gradient", "tuning", "derivative_free", "ceiling")
     )
@@ -143,6 +145,19 @@ def summary() -> str:
                 f"{r.get('compiler_options', 'XLA defaults')}): {r['compile_s']:.1f} s wall, "
                 f"{r['compile_cpu_s']:.1f} CPU s (load {r['load']:.1f})"
                 + (f"; one step {r['step_s'] * 1e3:.1f} ms." if "step_s" in r else ".")
+            )
+        lines.append("")
+    if scaling:
+        lines.append(
+            "| gradient against the batch (make_loss defaults, XLA_FLAGS) | B × s | "
+            "grad / forward | launches ratio | operations ratio | grad ns per launch |"
+        )
+        lines.append("|---|---|---|---|---|---|")
+        for r in scaling["rows"]:
+            lines.append(
+                f"| {r['xla_flags']} | {r['B']} × {r['duration_s']:.0f} | "
+                f"{r['measured_ratio']:.2f} | {r['launches_ratio']:.2f} | "
+                f"{r['ops_ratio']:.2f} | {r['gradient_ns_per_launch']:.0f} |"
             )
         lines.append("")
     if tun:

@@ -1,0 +1,218 @@
+"""The gradient's cost over the forward pass against the batch size: measured and counted.
+
+For the tuning loss of ``benchmarks/gradient.py`` (front axle, thesis FLC, every group free)
+with ``suspjax.fast.make_loss``'s defaults (what ``python -m suspjax.tune`` runs), at
+B = 16, 64, 128, 256, 1024 roads × 3 s: the forward (cost only) and the value-and-gradient,
+timed alternately (minimum CPU s), and for each program what XLA's optimised HLO executes
+per call — kernel launches and elementwise operations, loop bodies weighted by their trip
+counts. The counted ratios say what bounds the measured one: at small batches the step is
+bound by launches, at wide ones by operations, so the operations ratio is the floor that
+no scheduling reaches below (docs/PERFORMANCE.md, run 10).
+
+``--xla-flags "A;B"`` repeats the whole measurement in fresh processes with each extra
+``XLA_FLAGS`` setting (XLA reads its flags once per process), alternating with the default.
+
+    python benchmarks/gradient_scaling.py [--quick] [--cpu-threads N] [--rounds N]
+                                          [--xla-flags "FLAGS;FLAGS"]
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+
+from _common import int_option, setup, table, write_json  # noqa: I001  (imports no JAX)
+
+ARGS = sys.argv[1:]
+WORKER = "--worker" in ARGS
+ROUNDS = int_option(ARGS, "--rounds") or 1
+if "--xla-flags" in ARGS and ARGS.index("--xla-flags") + 1 >= len(ARGS):
+    sys.exit('--xla-flags: give the extra XLA_FLAGS of each variant, ";"-separated')
+EXTRA = (
+    [f.strip() for f in ARGS[ARGS.index("--xla-flags") + 1].split(";") if f.strip()]
+    if "--xla-flags" in ARGS
+    else []
+)
+
+
+def _without(argv: list[str], name: str) -> list[str]:
+    """``argv`` without ``name`` and the value after it."""
+    if name not in argv:
+        return list(argv)
+    i = argv.index(name)
+    return argv[:i] + argv[i + 2 :]
+
+
+def _launch() -> int:
+    """Run the default and each ``--xla-flags`` variant as workers, alternating."""
+    passed = _without(_without(ARGS, "--xla-flags"), "--rounds")
+    variants = [""] + EXTRA
+    results: dict[str, list[dict]] = {v: [] for v in variants}
+    for _ in range(ROUNDS):
+        for flags in variants:
+            env = dict(os.environ)
+            env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flags).strip()
+            out = subprocess.run(
+                [sys.executable, __file__, *passed, "--worker"],
+                env=env,
+                capture_output=True,
+                text=True,
+            )
+            if out.returncode:
+                sys.stderr.write(out.stderr[-4000:])
+                return 1
+            results[flags].append(json.loads(out.stdout.strip().splitlines()[-1]))
+    _report(variants, results)
+    return 0
+
+
+def _report(variants, results):
+    rows = []
+    for flags in variants:
+        runs = results[flags]
+        for i in range(len(runs[0]["rows"])):
+            # the round whose gradient ran fastest at this batch
+            best = min((r["rows"][i] for r in runs), key=lambda r: r["gradient_cpu_s"])
+            rows.append({"xla_flags": flags or "(defaults)", **best})
+    print(
+        table(
+            rows,
+            [
+                ("xla_flags", "XLA_FLAGS"),
+                ("B", "B"),
+                ("forward_cpu_s", "forward s"),
+                ("gradient_cpu_s", "gradient s"),
+                ("measured_ratio", "measured"),
+                ("launches_ratio", "launches"),
+                ("ops_ratio", "operations"),
+                ("forward_ns_per_launch", "fwd ns/launch"),
+                ("gradient_ns_per_launch", "grad ns/launch"),
+            ],
+        )
+    )
+    first = results[""][0]
+    write_json(
+        "gradient_scaling" + first["threads_suffix"],
+        {
+            "machine": first["machine"],
+            "options": first["options"],
+            "rounds": ROUNDS,
+            "variants": {flags or "(defaults)": results[flags] for flags in variants},
+            "rows": rows,
+        },
+    )
+
+
+if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
+    sys.exit(_launch())
+
+OPTS = setup(ARGS)
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+from _common import block, machine, threads_suffix  # noqa: E402
+from gradient import DT, SPEC, TUNABLE, VEHICLE, roads  # noqa: E402
+from hlo_profile import _FREE, _KERNELS, Hlo, _elements  # noqa: E402
+
+from suspjax import fast  # noqa: E402
+
+BATCHES = (16, 256, 1024) if OPTS["quick"] else (16, 64, 128, 256, 1024)
+DURATION = 3.0
+REPEATS = 5
+
+
+def _trip_count(line: str) -> int:
+    match = re.search(r'known_trip_count":\{"n":"(\d+)"', line)
+    if not match:
+        raise RuntimeError(f"a while loop without a known trip count: {line[:200]}")
+    return int(match.group(1))
+
+
+_INSTRUCTION = re.compile(r"\s*(?:ROOT )?%?[\w.\-]+ = (.*?) ([a-z][\w\-]*)\(")
+
+
+def counted(hlo: Hlo, comp: str) -> tuple[int, int]:
+    """(kernel launches, elementwise operations) of one execution of ``comp``, each while
+    loop's body counted as many times as it runs."""
+    launches = ops = 0
+    for line in hlo.comps.get(comp, []):
+        # the shape may be a tuple with spaces (a while loop's, a multi-output fusion's)
+        m = _INSTRUCTION.match(line)
+        if not m:
+            continue
+        op = m.group(2)
+        if op == "while":
+            body = re.search(r"body=%?([\w.\-]+)", line).group(1)
+            n = _trip_count(line)
+            k, w = counted(hlo, body)
+            launches, ops = launches + n * k, ops + n * w
+        elif op in ("call", "conditional"):
+            for callee in re.findall(r"(?:to_apply|branch_computations)=\{?%?([\w.\-]+)", line):
+                k, w = counted(hlo, callee)
+                launches, ops = launches + k, ops + w
+        elif op == "fusion":
+            launches += 1
+            ops += hlo.work(re.search(r"calls=%?([\w.\-]+)", line).group(1))
+        elif op in _KERNELS:
+            launches += 1
+            ops += 0 if op in _FREE else _elements(m.group(1))
+    return launches, ops
+
+
+def _entry(text: str) -> str:
+    return re.search(r"^ENTRY %?([\w.\-]+)", text, re.M).group(1)
+
+
+def measure(batch_size: int) -> dict:
+    batch = roads(batch_size, DURATION)
+    loss = fast.make_loss(fast.front_axle(), fast.fuzzy_controller(), TUNABLE, VEHICLE, DT, SPEC)
+    raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
+    programs = {
+        "forward": jax.jit(lambda p, r: loss(p, r)[0]),
+        "gradient": jax.jit(jax.value_and_grad(lambda p, r: loss(p, r)[0])),
+    }
+    row = {"B": batch_size, "duration_s": DURATION}
+    compiled = {}
+    for name, fn in programs.items():
+        t0 = time.perf_counter()
+        compiled[name] = fn.lower(raw, batch).compile()
+        row[f"{name}_compile_s"] = time.perf_counter() - t0
+        text = compiled[name].as_text()
+        launches, ops = counted(Hlo(text), _entry(text))
+        row[f"{name}_launches"], row[f"{name}_ops"] = launches, ops
+    best = {name: float("inf") for name in compiled}
+    for f in compiled.values():
+        block(f(raw, batch))
+    for _ in range(REPEATS):
+        for name, f in compiled.items():
+            c0 = time.process_time()
+            block(f(raw, batch))
+            best[name] = min(best[name], time.process_time() - c0)
+    row.update(
+        forward_cpu_s=best["forward"],
+        gradient_cpu_s=best["gradient"],
+        measured_ratio=best["gradient"] / best["forward"],
+        launches_ratio=row["gradient_launches"] / row["forward_launches"],
+        ops_ratio=row["gradient_ops"] / row["forward_ops"],
+        forward_ns_per_launch=best["forward"] / row["forward_launches"] * 1e9,
+        gradient_ns_per_launch=best["gradient"] / row["gradient_launches"] * 1e9,
+    )
+    print(row, file=sys.stderr, flush=True)
+    return row
+
+
+if __name__ == "__main__":
+    print(
+        json.dumps(
+            {
+                "machine": machine(),
+                "options": OPTS,
+                "threads_suffix": threads_suffix(),
+                "rows": [measure(b) for b in BATCHES],
+            }
+        )
+    )
