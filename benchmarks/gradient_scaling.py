@@ -5,9 +5,11 @@ with ``suspjax.fast.make_loss``'s defaults (what ``python -m suspjax.tune`` runs
 B = 16, 64, 128, 256, 1024 roads × 3 s: the forward (cost only) and the value-and-gradient,
 timed alternately (minimum CPU s), and for each program what XLA's optimised HLO executes
 per call — kernel launches and elementwise operations, loop bodies weighted by their trip
-counts. The counted ratios say what bounds the measured one: at small batches the step is
-bound by launches, at wide ones by operations, so the operations ratio is the floor that
-no scheduling reaches below (docs/PERFORMANCE.md, run 10).
+counts (a loop's condition is not counted). The counted ratios say what bounds the
+measured one: at small batches the step is bound by launches, at wide ones by operations,
+where the time ratio stays above the operations ratio as long as the gradient's operations
+cost no less than the forward's each (XLA's fusion decisions change the count: attempt 65;
+docs/PERFORMANCE.md, run 10).
 
 ``--xla-flags "A;B"`` repeats the whole measurement in fresh processes with each extra
 ``XLA_FLAGS`` setting (XLA reads its flags once per process), alternating with the default.

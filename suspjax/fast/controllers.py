@@ -440,10 +440,11 @@ def centre_average(
 
 #: ``stack_corners="auto"`` stacks the corners (and ``pack_params="auto"`` packs the
 #: parameters, :mod:`suspjax.fast.core` shapes the step for launches) for batches of at
-#: most this many roads. Above it the packed backward's ``(5, 5, B)`` temporaries outgrow
-#: the core's first-level cache: the tuning gradient at 96 roads took 192 ms packed against
-#: 126 ms in the wide layout, at 256 roads 469 against 264 ms, while at 64 the small layout
-#: is still 25 % faster (78 against 103 ms; docs/PERFORMANCE.md, attempt 64).
+#: most this many roads. Above ≈ 80 roads the packed backward falls off a cliff (its
+#: ``(5, 5, B)`` temporaries leaving the first-level cache, presumably): the tuning
+#: gradient at 96 roads took 192 ms packed against 126 ms in the wide layout, at 256 roads
+#: 469 against 264 ms, while at 64 the small layout is still 25 % faster (78 against
+#: 103 ms; docs/PERFORMANCE.md, attempt 64).
 STACK_BELOW = 64
 
 
