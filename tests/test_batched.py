@@ -370,6 +370,34 @@ def test_forward_mode_through_simulate():
     np.testing.assert_allclose(tangent, central, rtol=1e-6)
 
 
+def test_forward_mode_through_the_fuzzy_controller_needs_autodiff_backward():
+    """As simulate's docstring says: the FLC's hand-written backward (the default) is a
+    custom-VJP rule, which JAX refuses to push a tangent through; with
+    ``custom_gradient=False`` forward mode works and matches a float64 central difference."""
+    vehicle = front_axle().default_params()
+    road_batch = _roads(2, duration=0.25)[:2]
+    params = fuzzy.thesis_params()
+
+    def wk_rms(scale, controller):
+        result = fast.simulate(
+            fast.front_axle(), vehicle, controller, params, road_batch * scale, DT, skip=SKIP
+        )
+        return result.metrics["rms_body_acc_wk_left"]
+
+    scale = jnp.asarray(1.0)
+    with pytest.raises(TypeError, match="forward-mode autodiff"):
+        jax.jvp(lambda s: wk_rms(s, fast.fuzzy_controller()), (scale,), (jnp.ones_like(scale),))
+    plain = fast.fuzzy_controller(custom_gradient=False)
+    _, tangent = jax.jit(lambda s: jax.jvp(lambda t: wk_rms(t, plain), (s,), (jnp.ones_like(s),)))(
+        scale
+    )
+    value = jax.jit(lambda s: wk_rms(s, plain))
+    h = 1e-6
+    central = (value(scale + h) - value(scale - h)) / (2 * h)
+    assert np.all(np.abs(np.asarray(tangent)) > 0)
+    np.testing.assert_allclose(tangent, central, rtol=1e-6)
+
+
 def test_skyhook_and_passive_rates_gradient_on_the_front_axle():
     """The tuning gradient of skyhook's gain and the passive rates (the groups
     ``python -m suspjax.tune`` tunes on the batched core) equals the per-road tuner's."""

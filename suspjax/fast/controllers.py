@@ -204,7 +204,10 @@ def _ca2_bwd(res, ct):
     big = float(np.finfo(dtype).max ** 0.2)
     p1, p2 = per_input[0]["p"], per_input[1]["p"]
     n1, n2 = len(p1), len(p2)
-    one = 1.0 + 0.0 * jnp.where(jnp.isfinite(ct), ct, 0.0)  # a runtime 1 (see core.simulate)
+    # A runtime 1 (see core.simulate), a scalar: one per road (from all of ct) was recomputed
+    # inside every fenced kernel (1 024 roads: 3.5 % of the gradient's operations, attempt 67).
+    first = jnp.ravel(ct)[0]
+    one = 1.0 + 0.0 * jnp.where(jnp.isfinite(first), first, 0.0)
 
     def fence(values):
         return [v / one for v in values]
@@ -393,6 +396,8 @@ def centre_average(
     thesis's) is differentiated by a hand-written backward pass (the softmax's
     ``∂y/∂log μ_j = p_j (t_j − y)`` form, shared terms computed once); otherwise by JAX.
     Both give the same gradient (tested); docs/PERFORMANCE.md measures the difference.
+    The hand-written one is a custom-VJP rule, so it supports reverse mode only: for
+    forward mode (``jax.jvp``) pass ``custom_gradient=False``.
     """
     if isinstance(params, PackedFuzzy):
         xs = tuple(jnp.asarray(x, jnp.result_type(*inputs)) for x in inputs)

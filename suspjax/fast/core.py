@@ -587,6 +587,10 @@ def _simulate_block(
                 y = c1 * x1 + c2 * x2 + d * u
                 rows += [sigma * x1 - omega * x2 + u, omega * x1 + sigma * x2]
                 u = y
+                if recompute and not small:
+                    # the wide recompute: each section's input cotangent computed once, not
+                    # inside every later section's kernels (attempt 68: 8 % fewer operations)
+                    u = ct_fence_fn((u,))[0]
             wk_out.append(u)
             new_wk.append(tuple(rows) if isinstance(x, tuple) else jnp.stack(rows))
         new_wk = tuple(new_wk)
@@ -791,6 +795,13 @@ def simulate(
         block_size: roads simulated together; a larger batch runs block after block
             (``lax.map``), which keeps a block's working set in cache. ``"auto"``:
             :data:`CPU_BLOCK` on CPU, the whole batch elsewhere; ``None``: the whole batch.
+
+    Forward mode (``jax.jvp``, ``jax.jacfwd``) works where no custom-VJP rule is on the
+    path, and JAX refuses it otherwise ("can't apply forward-mode autodiff (jvp) to a
+    custom_vjp function"): ``checkpoint="adjoint"`` (make_loss's default), ``grad_fence``,
+    a plant's hand-written adjoint (``front_axle(adjoint=True)``) and the fuzzy controller's
+    hand-written backward (``fuzzy_controller(custom_gradient=True)``, the default) each
+    hold one. The other checkpoint modes, and ``custom_gradient=False``, take forward mode.
 
     Why ``fence``: XLA fuses elementwise chains into loops and *recomputes* a shared
     cheap intermediate in every loop that consumes it; across the four RK4 stages, the
