@@ -118,7 +118,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 from _common import block, machine, threads_suffix  # noqa: E402
 from gradient import DT, SPEC, TUNABLE, VEHICLE, roads  # noqa: E402
-from hlo_profile import _FREE, _KERNELS, Hlo, _elements  # noqa: E402
+from hlo_profile import _FREE, _KERNELS, INSTRUCTION, Hlo, _elements  # noqa: E402
 
 from suspjax import fast  # noqa: E402
 
@@ -134,16 +134,12 @@ def _trip_count(line: str) -> int:
     return int(match.group(1))
 
 
-_INSTRUCTION = re.compile(r"\s*(?:ROOT )?%?[\w.\-]+ = (.*?) ([a-z][\w\-]*)\(")
-
-
 def counted(hlo: Hlo, comp: str) -> tuple[int, int]:
     """(kernel launches, elementwise operations) of one execution of ``comp``, each while
     loop's body counted as many times as it runs."""
     launches = ops = 0
     for line in hlo.comps.get(comp, []):
-        # the shape may be a tuple with spaces (a while loop's, a multi-output fusion's)
-        m = _INSTRUCTION.match(line)
+        m = INSTRUCTION.match(line)
         if not m:
             continue
         op = m.group(2)

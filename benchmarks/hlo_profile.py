@@ -10,7 +10,7 @@ attributes both to the source line of each fusion's root (``metadata`` stack fra
 (docs/PERFORMANCE.md, run 6).
 
     python benchmarks/hlo_profile.py [--roads 16] [--duration 3] [--top 12] [--split]
-           [--checkpoint step|adjoint|none] [--cpu-threads N]
+           [--checkpoint step|adjoint|none] [--cpu-threads N] [--ops]
 """
 
 from __future__ import annotations
@@ -47,7 +47,11 @@ _FREE = {
     "pad",
     "convert",
     "reverse",
+    "while",  # its body is counted as a loop body of its own
 }
+#: One HLO instruction: its shape (group 1; a tuple with spaces for a while loop or a
+#: multi-output fusion) and its opcode (group 2).
+INSTRUCTION = re.compile(r"\s*(?:ROOT )?%?[\w.\-]+ = (.*?) ([a-z][\w\-]*)\(")
 _KERNELS = ("fusion", "copy", "concatenate", "dot", "reduce", "custom-call", "sort")
 
 
@@ -107,22 +111,26 @@ class Hlo:
             key=lambda b: -len(self.comps[b]),
         )
 
-    def work(self, comp: str) -> int:
+    def work(self, comp: str, by_op: collections.Counter | None = None) -> int:
+        """Elementwise operations of one execution of ``comp`` (fusions opened), also
+        added to ``by_op`` per opcode when given."""
         total = 0
         for line in self.comps.get(comp, []):
-            m = re.search(r"= (\S+) ([\w\-]+)\(", line)
+            m = INSTRUCTION.match(line)
             if not m or m.group(2) in _FREE:
                 continue
             if m.group(2) == "fusion":
-                total += self.work(re.search(r"calls=%?([\w.\-]+)", line).group(1))
+                total += self.work(re.search(r"calls=%?([\w.\-]+)", line).group(1), by_op)
             else:
                 total += _elements(m.group(1))
+                if by_op is not None:
+                    by_op[m.group(2)] += _elements(m.group(1))
         return total
 
     def profile(self, body: str):
         kernels, ops = collections.Counter(), collections.Counter()
         for line in self.comps[body]:
-            m = re.search(r"= (\S+) ([\w\-]+)\(", line)
+            m = INSTRUCTION.match(line)
             if not m or m.group(2) not in _KERNELS:
                 continue
             frame = re.search(r"stack_frame_id=(\d+)", line)
@@ -151,6 +159,9 @@ def main():
     parser.add_argument("--split", action="store_true", help="split FLC parameters")
     parser.add_argument("--checkpoint", default="step", choices=("step", "adjoint", "none"))
     parser.add_argument("--cpu-threads", default=None)
+    parser.add_argument(
+        "--ops", action="store_true", help="also each loop body's operations by opcode"
+    )
     args = parser.parse_args()
     from gradient import TUNABLE, losses, roads
 
@@ -189,6 +200,10 @@ def main():
                     print(f"    {n:7d} ops {kernels[key]:4d} kernels  {key[0]} {key[2]}")
             copies = sum(v for k, v in kernels.items() if k[1] == "copy")
             print(f"    ({copies} copies)")
+            if args.ops:  # which arithmetic: e.g. what a fusion change removes (run 10)
+                by_op = collections.Counter()
+                hlo.work(body, by_op)
+                print("    by opcode: " + ", ".join(f"{k} {v}" for k, v in by_op.most_common(10)))
 
 
 if __name__ == "__main__":
