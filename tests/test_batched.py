@@ -346,6 +346,16 @@ def test_vehicle_gradient_with_chunk_checkpoints():
         np.testing.assert_allclose(got[name], want[name], rtol=1e-9, err_msg=name)
 
 
+def _assert_jvp_matches_central_difference(fn, h=1e-6):
+    """``jax.jvp`` of ``fn`` at 1 along 1 is nonzero and equals a float64 central difference."""
+    scale = jnp.asarray(1.0)
+    _, tangent = jax.jit(lambda s: jax.jvp(fn, (s,), (jnp.ones_like(s),)))(scale)
+    value = jax.jit(fn)
+    central = (value(scale + h) - value(scale - h)) / (2 * h)
+    assert np.all(np.abs(np.asarray(tangent)) > 0)
+    np.testing.assert_allclose(tangent, central, rtol=1e-6)
+
+
 def test_forward_mode_through_simulate():
     """simulate's default path holds no custom-VJP rule (checkpoint "step", a controller
     without one), so forward mode works: ``jax.jvp`` of the Wk-weighted acceleration along
@@ -361,13 +371,7 @@ def test_forward_mode_through_simulate():
         )
         return result.metrics["rms_body_acc_wk_left"]
 
-    scale = jnp.asarray(1.0)
-    _, tangent = jax.jit(lambda s: jax.jvp(wk_rms, (s,), (jnp.ones_like(s),)))(scale)
-    value = jax.jit(wk_rms)
-    h = 1e-6
-    central = (value(scale + h) - value(scale - h)) / (2 * h)
-    assert np.all(np.abs(np.asarray(tangent)) > 0)
-    np.testing.assert_allclose(tangent, central, rtol=1e-6)
+    _assert_jvp_matches_central_difference(wk_rms)
 
 
 def test_forward_mode_through_the_fuzzy_controller_needs_autodiff_backward():
@@ -388,14 +392,7 @@ def test_forward_mode_through_the_fuzzy_controller_needs_autodiff_backward():
     with pytest.raises(TypeError, match="forward-mode autodiff"):
         jax.jvp(lambda s: wk_rms(s, fast.fuzzy_controller()), (scale,), (jnp.ones_like(scale),))
     plain = fast.fuzzy_controller(custom_gradient=False)
-    _, tangent = jax.jit(lambda s: jax.jvp(lambda t: wk_rms(t, plain), (s,), (jnp.ones_like(s),)))(
-        scale
-    )
-    value = jax.jit(lambda s: wk_rms(s, plain))
-    h = 1e-6
-    central = (value(scale + h) - value(scale - h)) / (2 * h)
-    assert np.all(np.abs(np.asarray(tangent)) > 0)
-    np.testing.assert_allclose(tangent, central, rtol=1e-6)
+    _assert_jvp_matches_central_difference(lambda s: wk_rms(s, plain))
 
 
 def test_skyhook_and_passive_rates_gradient_on_the_front_axle():

@@ -542,6 +542,7 @@ def _simulate_block(
         # gradient -3 %) and the Wk filter as one linear map (attempt 54); wide ones: the
         # per-road parameter copies.
         lean = recompute and small
+        wide_recompute = recompute and per_road  # recompute=True is only passed to these two
         state, ctrl_state, held, wk_state, acc, first_bad = carry
         r0, r_half, r1, k = xs
         r0, r_half, r1 = (tuple(r[c] for c in range(n_c)) for r in (r0, r_half, r1))
@@ -551,7 +552,7 @@ def _simulate_block(
             state, held = cz(state), cz(held)
         aux = model.prepare(vehicle, state, fz)
         obs = _observation(model.signals(vehicle, state, held, r0, fz, aux), n_c)
-        ctrl_params = params_roads if recompute and per_road else params
+        ctrl_params = params_roads if wide_recompute else params
         command, ctrl_state = controller.apply(ctrl_params, obs, ctrl_state)
         command = tuple(jnp.asarray(u, dtype) for u in command)
         if cz is not None:
@@ -587,9 +588,9 @@ def _simulate_block(
                 y = c1 * x1 + c2 * x2 + d * u
                 rows += [sigma * x1 - omega * x2 + u, omega * x1 + sigma * x2]
                 u = y
-                if recompute and not small:
-                    # the wide recompute: each section's input cotangent computed once, not
-                    # inside every later section's kernels (attempt 68: 8 % fewer operations)
+                if wide_recompute:
+                    # each section's input cotangent computed once, not inside every later
+                    # section's kernels (attempt 68: 8 % fewer operations)
                     u = ct_fence_fn((u,))[0]
             wk_out.append(u)
             new_wk.append(tuple(rows) if isinstance(x, tuple) else jnp.stack(rows))
