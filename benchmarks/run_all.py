@@ -31,6 +31,7 @@ JOBS = [
     ("gradient_scaling.py", ["--cpu-threads", "1"]),
     ("tuning.py", []),
     ("derivative_free.py", []),
+    ("evaluation.py", []),
 ]
 
 
@@ -59,6 +60,7 @@ def summary() -> str:
     one, procs = load("closed_loop_1thread"), load("closed_loop_2proc")
     grad_one = load("gradient_1thread")
     scaling = load("gradient_scaling_1thread") or load("gradient_scaling")
+    scoring = load("evaluation")
     peers, grad, tun, dfo, ceil = (
         load(n) for n in ("peers", "gradient", "tuning", "derivative_free", "ceiling")
     )
@@ -192,6 +194,20 @@ def summary() -> str:
                 f"{dfo['ratio_vs_gradient']:.0f}x), best {dfo['best_heldout']:.4f}."
             )
         )
+        lines.append("")
+    if scoring:
+        lines.append(
+            f"| scoring {scoring['config']} (evaluate) | entries | controller objects | "
+            "XLA compiles | XLA compile s | evaluate s |"
+        )
+        lines.append("|---|---|---|---|---|---|")
+        for r in scoring["rows"]:
+            lines.append(
+                f"| compiled {r['mode']} | {r['entries']} | {r['controller_objects']} | "
+                f"{r['compiles']} | {r['compile_s']:.1f} | {r['wall_s']:.1f} |"
+            )
+        same = "identical" if scoring["metrics_identical"] else "NOT identical"
+        lines.append(f"\nMetrics of the two modes: {same}.")
         lines.append("")
     if ceil and cl:
         fast_rows = {r["B"]: r for r in cl["rows"] if r["row"] == "fast"}

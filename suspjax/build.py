@@ -136,10 +136,49 @@ def _given(spec: dict, *names: str) -> dict:
     return {n: spec[n] for n in names if spec.get(n) is not None}
 
 
+#: The entries of a ``controllers[i]`` spec that only set the parameters (the params pytree),
+#: per type; every other entry (inputs, preview, fault, ...) shapes the pure functions.
+PARAMETER_ENTRIES = {
+    "passive": (),
+    "skyhook": ("sky_damping",),
+    "fuzzy": ("preset", "output_gain", "input_scaling"),
+    "fuzzy_pd": ("psf", "dsf", "kp_min", "kp_max", "kd_min", "kd_max", "force_limit"),
+    "lqr": ("weights", "body_acc", "susp_travel", "tire_deflection", "force", "q_diag", "r_diag"),
+}
+
+
+def _frozen(value):
+    if isinstance(value, dict):
+        return tuple(sorted((k, _frozen(v)) for k, v in value.items()))
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen(v) for v in value)
+    return value
+
+
+def construction(spec: dict) -> tuple:
+    """What a ``controllers[i]`` entry's pure functions depend on: the entry without its
+    name and its :data:`PARAMETER_ENTRIES` (hashable). Entries with equal constructions
+    differ only in their parameters, so one compiled simulation serves them all."""
+    params = PARAMETER_ENTRIES.get(spec["type"], ())
+    return _frozen({k: v for k, v in spec.items() if k != "name" and k not in params})
+
+
 def build_controller(
-    spec: dict, model: Model, vehicle: Any, dt: float, path: str = ""
+    spec: dict,
+    model: Model,
+    vehicle: Any,
+    dt: float,
+    path: str = "",
+    shared: dict | None = None,
 ) -> BuiltController:
-    """The controller pair and parameters for one ``controllers[i]`` entry."""
+    """The controller pair and parameters for one ``controllers[i]`` entry.
+
+    ``shared`` (optional, what :func:`build_all` passes): a dict from :func:`construction`
+    to the :class:`Controller` built for it, so that entries built alike get the same
+    object — and :func:`suspjax.evaluate.evaluate`, which compiles one simulation per
+    controller object, compiles once for all of them (the thesis FLC, its antisymmetric
+    preset and the tuned FLC; every LQR).
+    """
     kind = spec["type"]
     if kind == "passive":
         controller, params = passive(), ()
@@ -169,6 +208,8 @@ def build_controller(
             controller = faults.from_name(controller, fault, model.corner_names)
         except ValueError as err:
             raise ConfigError(f"{path}.fault", fault, str(err)) from None
+    if shared is not None:
+        controller = shared.setdefault(construction(spec), controller)
     return BuiltController(spec["name"], controller, params, spec)
 
 
@@ -232,8 +273,9 @@ def build_all(cfg: dict):
         build_scenario(s, model, sim["duration"], sim["dt"], dtype, vehicle)
         for s in cfg["scenarios"]
     ]
+    shared: dict = {}
     controllers = [
-        build_controller(c, model, vehicle, sim["dt"], f"controllers[{i}]")
+        build_controller(c, model, vehicle, sim["dt"], f"controllers[{i}]", shared)
         for i, c in enumerate(cfg["controllers"])
     ]
     vehicle = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), vehicle)

@@ -3,6 +3,11 @@
 Every controller runs on every scenario's roads in ONE batched, jit-compiled call
 (all scenarios' roads stacked along the batch axis), and is scored by the same
 metrics (:mod:`suspjax.metrics`). Results are plain Python numbers, ready for JSON.
+
+The call is compiled once per controller *object*: entries that share their pure functions
+(:func:`suspjax.build.build_controller` gives config entries built alike one object; a
+tuned controller keeps its seed's) reuse the compiled program with their own parameters —
+on ``configs/front_axle.yaml`` 7 compiles instead of 13 (docs/PERFORMANCE.md, attempt 70).
 """
 
 from __future__ import annotations
@@ -138,8 +143,15 @@ def evaluate(
     samples: dict = {s.name: {} for s in scenarios}
     divergences: list[Divergence] = []
     time = None
+    # One jitted run per controller object: controllers that share their pure functions
+    # (suspjax.build.construction: the seed and tuned FLC, every LQR) share its compile.
+    runners: dict = {}
     for built in controllers:
-        run = _runner(model, built.controller, dt, travel_limit, skip, cost)
+        run = runners.get(built.controller)
+        if run is None:
+            run = runners[built.controller] = _runner(
+                model, built.controller, dt, travel_limit, skip, cost
+            )
         own_vehicle = vehicle if built.vehicle is None else built.vehicle
         result, scores = run(own_vehicle, built.params, roads)
         time = np.asarray(result.time[0])

@@ -556,6 +556,33 @@ def test_evaluate_reports_divergence_with_its_time():
     np.testing.assert_allclose(div.last_sample["force"], np.asarray(run.outputs["force"][0, last]))
 
 
+def test_evaluate_compiles_once_per_controller_object(monkeypatch):
+    """Two entries that share one controller object (as suspjax.build makes entries built
+    alike) run through one compiled simulation, and score exactly as each alone."""
+    import suspjax.evaluate as evaluate_lib
+
+    model = quarter_car()
+    vehicle = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), model.default_params())
+    dt = 1e-3
+    spec = {"name": "step", "road": {"type": "step", "height": 0.05, "start": 0.1}}
+    scenario = build_scenario(spec, model, 0.4, dt, jnp.float64)
+    sky = skyhook()
+    controllers = [
+        BuiltController("soft", sky, SkyhookParams(jnp.asarray(800.0)), {"type": "skyhook"}),
+        BuiltController("firm", sky, SkyhookParams(jnp.asarray(3000.0)), {"type": "skyhook"}),
+    ]
+    built = []
+    runner = evaluate_lib._runner
+    monkeypatch.setattr(
+        evaluate_lib, "_runner", lambda *a, **k: built.append(a[1]) or runner(*a, **k)
+    )
+    shared = evaluate(model, vehicle, controllers, [scenario], dt)
+    assert built == [sky]
+    alone = evaluate(model, vehicle, controllers[1:], [scenario], dt)
+    assert shared.metrics["firm"] == alone.metrics["firm"]
+    assert shared.metrics["soft"] != shared.metrics["firm"]
+
+
 def test_too_large_time_step_is_refused_up_front(runs):
     job = runs["too_large"]
     assert job.rc == 2, job.describe()

@@ -15,13 +15,31 @@ from pathlib import Path
 
 import pytest
 
-from suspjax.build import build_all
+from suspjax.build import build_all, construction
 from suspjax.config import load_config, read_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "configs").glob("*.yaml")) + sorted(
     (ROOT / "configs" / "reproduce").glob("*.yaml")
 )
+
+
+def test_controllers_built_alike_share_their_functions():
+    """The front axle's entries: the thesis FLC and its antisymmetric preset differ only in
+    parameters, as do the three LQRs; a fault or other inputs make another controller."""
+    cfg = load_config(ROOT / "configs" / "front_axle.yaml")
+    by_name = {c.name: c.controller for c in build_all(cfg)[3]}
+    assert by_name["flc"] is by_name["flc_antisym"]
+    assert by_name["lqr_thesis"] is by_name["lqr_printed"] is by_name["lqr_physical"]
+    assert by_name["flc"] is not by_name["flc_dead_right"]
+    assert by_name["flc_left_only"] is not by_name["flc_right_only"]
+    assert by_name["passive"] is not by_name["skyhook"]
+    flc = next(c for c in cfg["controllers"] if c["name"] == "flc")
+    other = {**flc, "inputs": ("susp_velocity", "susp_deflection")}
+    assert construction(other) != construction(flc)
+    assert construction({**flc, "name": "x", "preset": "thesis_antisymmetric"}) == (
+        construction(flc)
+    )
 
 
 def test_every_shipped_config_loads():
@@ -42,6 +60,12 @@ def test_shipped_config_builds(path):
         assert scenario.roads.shape[-1] == model.n_corners
     names = [c.name for c in controllers]
     assert len(set(names)) == len(names)
+    # Entries built alike share one Controller object (one compile in evaluate); entries
+    # that differ in anything but their parameters (inputs, fault, preview) do not.
+    for a, spec_a in zip(controllers, cfg["controllers"], strict=True):
+        for b, spec_b in zip(controllers, cfg["controllers"], strict=True):
+            same = construction(spec_a) == construction(spec_b)
+            assert (a.controller is b.controller) == same, (a.name, b.name)
 
 
 def _shortened(path: Path) -> dict:
