@@ -189,8 +189,9 @@ def fast_twins(model_cfg: dict, spec: dict):
     return model, controller
 
 
-#: Families whose batched tuning gradient is tested equal to the per-road one
-#: (tests/test_batched.py); LQR's (through the Riccati solution) is not, and stays per-road.
+#: Families tuned on the batched core; their batched tuning gradient is tested equal to the
+#: per-road one (tests/test_batched.py). LQR's is too (through the Riccati solution), but its
+#: step is no faster there (docs/PERFORMANCE.md, attempt 72), so it stays per-road.
 TUNE_FAST_FAMILIES = ("fuzzy", "passive", "skyhook")
 
 

@@ -412,6 +412,42 @@ def test_skyhook_and_passive_rates_gradient_on_the_front_axle():
         np.testing.assert_allclose(got[name], want[name], rtol=1e-8, err_msg=name)
 
 
+def test_lqr_weights_gradient_on_the_front_axle():
+    """The tuning gradient of the LQR's physical weights — through the Riccati solution
+    (implicit differentiation, suspjax.controllers.riccati) and the gain's feedback of every
+    state — on the batched core equals the per-road tuner's, and a float64 central
+    difference."""
+    from suspjax.parameterise import lqr_tunable
+
+    model, vehicle = front_axle(), front_axle().default_params()
+    road_batch = _roads(2, duration=0.25)[1:3]
+    spec = {"weights": "physical", "body_acc": 1.0, "susp_travel": 0.03}
+    spec |= {"tire_deflection": 0.006, "force": 1000.0}
+    tunable = lqr_tunable(model, spec, FAMILY_GROUPS["lqr"])
+    point = {"weights": jnp.asarray([0.3, -0.2, 0.1, -0.4])}
+    cost = SPEC._replace(skip=SKIP)
+    ref_loss = make_loss(model, lqr.state_feedback(), tunable, vehicle, DT, cost)
+    new_loss = fast_loss(fast.front_axle(), fast.state_feedback(), tunable, vehicle, DT, cost)
+    (v_ref, _), want = jax.jit(jax.value_and_grad(ref_loss, has_aux=True))(point, road_batch)
+    # one compiled program for the gradient and the central differences' values
+    value_and_grad = jax.jit(jax.value_and_grad(lambda p: new_loss(p, road_batch)[0]))
+    v_new, got = value_and_grad(point)
+
+    def value(p):
+        return value_and_grad(p)[0]
+
+    np.testing.assert_allclose(v_new, v_ref, rtol=1e-10)
+    np.testing.assert_allclose(got["weights"], want["weights"], rtol=1e-8)
+    assert np.all(np.abs(np.asarray(got["weights"])) > 1e-6)  # every weight matters
+    h = 1e-6
+    for i in range(4):
+        e = jnp.zeros(4).at[i].set(h)
+        central = value({"weights": point["weights"] + e}) - value(
+            {"weights": point["weights"] - e}
+        )
+        np.testing.assert_allclose(float(central) / (2 * h), got["weights"][i], rtol=1e-5)
+
+
 def test_blocks_batch_params_and_chunks_agree():
     """Blocking a batch (with padding), per-road parameter sets and a chunk length that does
     not divide the run change nothing; a per-road set equals the same run alone."""
