@@ -104,6 +104,8 @@ from suspjax.evaluate import evaluate  # noqa: E402
 
 def main():
     mode = ARGS[ARGS.index("--worker") + 1]
+    if mode not in MODES:
+        raise SystemExit(f"--worker {mode!r}: allowed are {MODES}")
     cfg = load_config(CONFIG)
     sim = cfg["simulation"]
     model, vehicle, scenarios, controllers = build_all(cfg)

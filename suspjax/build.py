@@ -173,11 +173,12 @@ def build_controller(
 ) -> BuiltController:
     """The controller pair and parameters for one ``controllers[i]`` entry.
 
-    ``shared`` (optional, what :func:`build_all` passes): a dict from :func:`construction`
-    to the :class:`Controller` built for it, so that entries built alike get the same
-    object — and :func:`suspjax.evaluate.evaluate`, which compiles one simulation per
-    controller object, compiles once for all of them (the thesis FLC, its antisymmetric
-    preset and the tuned FLC; every LQR).
+    ``shared`` (optional, what :func:`build_all` passes): a dict from ``dt`` and
+    :func:`construction` to the :class:`Controller` built for it, so that entries built
+    alike get the same object — and :func:`suspjax.evaluate.evaluate`, which compiles one
+    simulation per controller object, compiles once for all of them (the thesis FLC, its
+    antisymmetric preset and the tuned FLC; every LQR). Use one dict per ``model``: the
+    corner names (faults) and corner count (fuzzy PD) it builds in are not in the key.
     """
     kind = spec["type"]
     if kind == "passive":
@@ -209,7 +210,7 @@ def build_controller(
         except ValueError as err:
             raise ConfigError(f"{path}.fault", fault, str(err)) from None
     if shared is not None:
-        controller = shared.setdefault(construction(spec), controller)
+        controller = shared.setdefault((float(dt), construction(spec)), controller)
     return BuiltController(spec["name"], controller, params, spec)
 
 

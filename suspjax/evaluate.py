@@ -7,7 +7,8 @@ metrics (:mod:`suspjax.metrics`). Results are plain Python numbers, ready for JS
 The call is compiled once per controller *object*: entries that share their pure functions
 (:func:`suspjax.build.build_controller` gives config entries built alike one object; a
 tuned controller keeps its seed's) reuse the compiled program with their own parameters —
-on ``configs/front_axle.yaml`` 7 compiles instead of 13 (docs/PERFORMANCE.md, attempt 70).
+the tune job's 13 entries of ``configs/front_axle.yaml`` compile 7 simulations instead of
+13, ``simulate``'s 10 compile 7 (docs/PERFORMANCE.md, attempt 70).
 """
 
 from __future__ import annotations
@@ -145,11 +146,12 @@ def evaluate(
     time = None
     # One jitted run per controller object: controllers that share their pure functions
     # (suspjax.build.construction: the seed and tuned FLC, every LQR) share its compile.
+    # (Keyed by identity: a controller need not be hashable; the list keeps each alive.)
     runners: dict = {}
     for built in controllers:
-        run = runners.get(built.controller)
+        run = runners.get(id(built.controller))
         if run is None:
-            run = runners[built.controller] = _runner(
+            run = runners[id(built.controller)] = _runner(
                 model, built.controller, dt, travel_limit, skip, cost
             )
         own_vehicle = vehicle if built.vehicle is None else built.vehicle

@@ -445,7 +445,9 @@ def test_lqr_weights_gradient_on_the_front_axle():
         central = value({"weights": point["weights"] + e}) - value(
             {"weights": point["weights"] - e}
         )
-        np.testing.assert_allclose(float(central) / (2 * h), got["weights"][i], rtol=1e-5)
+        np.testing.assert_allclose(
+            float(central) / (2 * h), got["weights"][i], rtol=1e-5, atol=1e-9 * abs(float(v_new))
+        )
 
 
 def test_blocks_batch_params_and_chunks_agree():

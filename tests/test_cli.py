@@ -556,9 +556,10 @@ def test_evaluate_reports_divergence_with_its_time():
     np.testing.assert_allclose(div.last_sample["force"], np.asarray(run.outputs["force"][0, last]))
 
 
-def test_evaluate_compiles_once_per_controller_object(monkeypatch):
+def test_evaluate_runs_one_program_per_controller_object(monkeypatch):
     """Two entries that share one controller object (as suspjax.build makes entries built
-    alike) run through one compiled simulation, and score exactly as each alone."""
+    alike) run through one jitted simulation, compiled once, and score exactly as each
+    alone."""
     import suspjax.evaluate as evaluate_lib
 
     model = quarter_car()
@@ -571,13 +572,18 @@ def test_evaluate_compiles_once_per_controller_object(monkeypatch):
         BuiltController("soft", sky, SkyhookParams(jnp.asarray(800.0)), {"type": "skyhook"}),
         BuiltController("firm", sky, SkyhookParams(jnp.asarray(3000.0)), {"type": "skyhook"}),
     ]
-    built = []
+    built, runs = [], []
     runner = evaluate_lib._runner
-    monkeypatch.setattr(
-        evaluate_lib, "_runner", lambda *a, **k: built.append(a[1]) or runner(*a, **k)
-    )
+
+    def counted(*args, **kwargs):
+        built.append(args[1])
+        runs.append(runner(*args, **kwargs))
+        return runs[-1]
+
+    monkeypatch.setattr(evaluate_lib, "_runner", counted)
     shared = evaluate(model, vehicle, controllers, [scenario], dt)
     assert built == [sky]
+    assert runs[0]._cache_size() == 1  # the second entry's params hit the first's compile
     alone = evaluate(model, vehicle, controllers[1:], [scenario], dt)
     assert shared.metrics["firm"] == alone.metrics["firm"]
     assert shared.metrics["soft"] != shared.metrics["firm"]

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from suspjax.build import build_all, construction
-from suspjax.config import load_config, read_yaml
+from suspjax.build import PARAMETER_ENTRIES, build_all, construction
+from suspjax.config import CONTROLLER, load_config, read_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "configs").glob("*.yaml")) + sorted(
@@ -40,6 +40,12 @@ def test_controllers_built_alike_share_their_functions():
     assert construction({**flc, "name": "x", "preset": "thesis_antisymmetric"}) == (
         construction(flc)
     )
+    assert construction({**flc, "preview": {"horizon": 0.2, "step": 0.01}}) != construction(flc)
+    # Every parameter entry is a key of its type's section (a typo would share nothing, or
+    # worse, hide a structural key), and every type has its list.
+    assert set(PARAMETER_ENTRIES) == set(CONTROLLER.variants)
+    for kind, names in PARAMETER_ENTRIES.items():
+        assert set(names) <= set(CONTROLLER.variants[kind].names()), kind
 
 
 def test_every_shipped_config_loads():
@@ -60,8 +66,8 @@ def test_shipped_config_builds(path):
         assert scenario.roads.shape[-1] == model.n_corners
     names = [c.name for c in controllers]
     assert len(set(names)) == len(names)
-    # Entries built alike share one Controller object (one compile in evaluate); entries
-    # that differ in anything but their parameters (inputs, fault, preview) do not.
+    # build_all shares one Controller object between the entries built alike (one compile
+    # in evaluate), and only between those.
     for a, spec_a in zip(controllers, cfg["controllers"], strict=True):
         for b, spec_b in zip(controllers, cfg["controllers"], strict=True):
             same = construction(spec_a) == construction(spec_b)
