@@ -39,6 +39,26 @@ def int_option(argv, name: str, minimum: int = 1) -> int | None:
     return number
 
 
+def without(argv: list[str], name: str) -> list[str]:
+    """``argv`` without the option ``name`` and the value after it."""
+    if name not in argv:
+        return list(argv)
+    i = argv.index(name)
+    return argv[:i] + argv[i + 2 :]
+
+
+def worker(cmd: list[str], env: dict | None = None) -> dict | None:
+    """Run a benchmark's worker process; its result is the JSON on its last stdout line
+    (``None``, after echoing the end of its stderr, when it failed)."""
+    import subprocess
+
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if out.returncode:
+        sys.stderr.write(out.stderr[-4000:])
+        return None
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def setup(argv=None, *, devices: int | None = None) -> dict:
     """Parse ``--flag`` / ``--quick`` / ``--cpu-threads N`` from ``argv``, set ``XLA_FLAGS``
     and the CPU thread pool (before JAX)."""

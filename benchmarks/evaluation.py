@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import subprocess
 import sys
 import time
 
-from _common import ROOT, int_option, setup, table, write_json  # noqa: I001  (imports no JAX)
+from _common import ROOT, int_option, setup, table, without, worker, write_json  # noqa: I001
 
 ARGS = sys.argv[1:]
 WORKER = "--worker" in ARGS
@@ -34,22 +33,14 @@ TUNED = ("flc", "passive", "lqr_physical")
 
 
 def _launch() -> int:
-    passed = list(ARGS)
-    if "--rounds" in passed:  # the option and its value
-        i = passed.index("--rounds")
-        del passed[i : i + 2]
+    passed = without(ARGS, "--rounds")
     results: dict[str, list[dict]] = {m: [] for m in MODES}
     for _ in range(ROUNDS):
         for mode in MODES:
-            out = subprocess.run(
-                [sys.executable, __file__, *passed, "--worker", mode],
-                capture_output=True,
-                text=True,
-            )
-            if out.returncode:
-                sys.stderr.write(out.stderr[-4000:])
+            result = worker([sys.executable, __file__, *passed, "--worker", mode])
+            if result is None:
                 return 1
-            results[mode].append(json.loads(out.stdout.strip().splitlines()[-1]))
+            results[mode].append(result)
     rows = []
     for mode in MODES:
         best = min(results[mode], key=lambda r: r["wall_s"])

@@ -23,11 +23,10 @@ from __future__ import annotations
 import json
 import os
 import re
-import subprocess
 import sys
 import time
 
-from _common import int_option, setup, table, write_json  # noqa: I001  (imports no JAX)
+from _common import int_option, setup, table, without, worker, write_json  # noqa: I001
 
 ARGS = sys.argv[1:]
 WORKER = "--worker" in ARGS
@@ -41,33 +40,19 @@ EXTRA = (
 )
 
 
-def _without(argv: list[str], name: str) -> list[str]:
-    """``argv`` without ``name`` and the value after it."""
-    if name not in argv:
-        return list(argv)
-    i = argv.index(name)
-    return argv[:i] + argv[i + 2 :]
-
-
 def _launch() -> int:
     """Run the default and each ``--xla-flags`` variant as workers, alternating."""
-    passed = _without(_without(ARGS, "--xla-flags"), "--rounds")
+    passed = without(without(ARGS, "--xla-flags"), "--rounds")
     variants = [""] + EXTRA
     results: dict[str, list[dict]] = {v: [] for v in variants}
     for _ in range(ROUNDS):
         for flags in variants:
             env = dict(os.environ)
             env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flags).strip()
-            out = subprocess.run(
-                [sys.executable, __file__, *passed, "--worker"],
-                env=env,
-                capture_output=True,
-                text=True,
-            )
-            if out.returncode:
-                sys.stderr.write(out.stderr[-4000:])
+            result = worker([sys.executable, __file__, *passed, "--worker"], env)
+            if result is None:
                 return 1
-            results[flags].append(json.loads(out.stdout.strip().splitlines()[-1]))
+            results[flags].append(result)
     _report(variants, results)
     return 0
 

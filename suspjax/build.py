@@ -7,6 +7,7 @@ entry points (``simulate``, ``tune``) and notebooks call it.
 from __future__ import annotations
 
 import dataclasses
+import json
 from typing import Any, NamedTuple
 
 import jax
@@ -147,20 +148,14 @@ PARAMETER_ENTRIES = {
 }
 
 
-def _frozen(value):
-    if isinstance(value, dict):
-        return tuple(sorted((k, _frozen(v)) for k, v in value.items()))
-    if isinstance(value, (list, tuple)):
-        return tuple(_frozen(v) for v in value)
-    return value
-
-
-def construction(spec: dict) -> tuple:
+def construction(spec: dict) -> str:
     """What a ``controllers[i]`` entry's pure functions depend on: the entry without its
-    name and its :data:`PARAMETER_ENTRIES` (hashable). Entries with equal constructions
-    differ only in their parameters, so one compiled simulation serves them all."""
+    name and its :data:`PARAMETER_ENTRIES`, as canonical JSON (the form of
+    :func:`suspjax.provenance.config_digest`). Entries with equal constructions differ only
+    in their parameters, so one compiled simulation serves them all."""
     params = PARAMETER_ENTRIES.get(spec["type"], ())
-    return _frozen({k: v for k, v in spec.items() if k != "name" and k not in params})
+    kept = {k: v for k, v in spec.items() if k != "name" and k not in params}
+    return json.dumps(kept, sort_keys=True, default=list)
 
 
 def build_controller(
