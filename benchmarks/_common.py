@@ -201,6 +201,21 @@ def compile_timed_cpu(jitted, *args):
     return compiled, time.perf_counter() - t0, time.process_time() - c0
 
 
+def compile_durations() -> list[float]:
+    """A list that every later XLA compile of this process appends its seconds to
+    (``jax.monitoring``; the count is the number of programs compiled)."""
+    import jax
+
+    durations: list[float] = []
+
+    def listener(event, duration, **_):
+        if event == "/jax/core/compile/backend_compile_duration":
+            durations.append(duration)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    return durations
+
+
 def write_json(name: str, payload: dict) -> Path:
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{name}.json"

@@ -85,8 +85,7 @@ if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
 
 OPTS = setup(ARGS)
 
-import jax  # noqa: E402
-from _common import machine, threads_suffix  # noqa: E402
+from _common import compile_durations, machine, threads_suffix  # noqa: E402
 
 from suspjax.build import BuiltController, build_all, build_controller  # noqa: E402
 from suspjax.config import load_config  # noqa: E402
@@ -110,13 +109,7 @@ def main():
             e._replace(controller=build_controller(e.spec, model, vehicle, sim["dt"]).controller)
             for e in entries
         ]
-    compiles = []
-
-    def listener(event, duration, **_):
-        if event == "/jax/core/compile/backend_compile_duration":
-            compiles.append(duration)
-
-    jax.monitoring.register_event_duration_secs_listener(listener)
+    compiles = compile_durations()
     c0, t0 = time.process_time(), time.perf_counter()
     result = evaluate(
         model,

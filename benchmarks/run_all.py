@@ -32,6 +32,7 @@ JOBS = [
     ("tuning.py", []),
     ("derivative_free.py", []),
     ("evaluation.py", []),
+    ("build.py", []),
 ]
 
 
@@ -61,6 +62,7 @@ def summary() -> str:
     grad_one = load("gradient_1thread")
     scaling = load("gradient_scaling_1thread") or load("gradient_scaling")
     scoring = load("evaluation")
+    building = load("build")
     peers, grad, tun, dfo, ceil = (
         load(n) for n in ("peers", "gradient", "tuning", "derivative_free", "ceiling")
     )
@@ -208,6 +210,18 @@ def summary() -> str:
             )
         same = "identical" if scoring["metrics_identical"] else "NOT identical"
         lines.append(f"\nMetrics of the two modes: {same}.")
+        lines.append("")
+    if building:
+        lines.append(
+            "| building a config (build_all) | suspjax | LQR designs | XLA compiles | "
+            "XLA compile s | build_all s |"
+        )
+        lines.append("|---|---|---|---|---|---|")
+        for r in building["rows"]:
+            lines.append(
+                f"| {r['config']} | {r['code']} | {r['lqr_designs']} | {r['compiles']} | "
+                f"{r['compile_s']:.1f} | {r['wall_s']:.1f} |"
+            )
         lines.append("")
     if ceil and cl:
         fast_rows = {r["B"]: r for r in cl["rows"] if r["row"] == "fast"}

@@ -1,5 +1,7 @@
 """LQR: the Riccati solver against scipy and closed forms, its derivatives, the presets."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -470,3 +472,24 @@ def test_jit_compiles_once():
     assert design_gain._cache_size() == 1
     assert bool(jnp.all(jnp.isfinite(k1))) and bool(jnp.all(jnp.isfinite(k2)))
     assert not np.allclose(np.asarray(k1), np.asarray(k2))
+
+
+def test_eager_designs_compile_once_per_model():
+    """Called eagerly (as ``suspjax.build`` does), a model's linearisation is one program
+    per model object, and its LQR designs one per model and shapes: with and without a
+    cross weight alike (the thesis and the physical weights share it)."""
+    model = front_axle()
+    vehicle = model.default_params()
+    a1, _, _ = model.linearise(vehicle)
+    a2, _, _ = model.linearise(dataclasses.replace(vehicle, sprung_mass=400.0))
+    assert model.linearise._cache_size() == 1
+    assert not np.allclose(np.asarray(a1), np.asarray(a2))
+    before = lqr._design_gain._cache_size()
+    k_thesis = lqr.lqr_gain(model, vehicle, *lqr.thesis_weights(model))
+    k_physical = lqr.lqr_gain(model, vehicle, *lqr.physical_weights(model, vehicle))
+    assert lqr._design_gain._cache_size() == before + 1
+    # a zero cross weight is the design without one (scipy's, as the tests above check)
+    q, r, _ = lqr.thesis_weights(model)
+    k_zero = lqr.lqr_gain(model, vehicle, q, r, jnp.zeros((8, 2)))
+    np.testing.assert_array_equal(np.asarray(k_zero), np.asarray(k_thesis))
+    assert not np.allclose(np.asarray(k_thesis), np.asarray(k_physical))

@@ -25,9 +25,12 @@ Weights (all return :class:`LQRWeights`, to unpack into :func:`lqr_gain`):
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 from suspjax.controllers.base import Controller
 from suspjax.controllers.riccati import solve_care
@@ -145,8 +148,23 @@ def lqr_gain(model: Model, vehicle: Any, Q, R, N=None) -> jnp.ndarray:
         with respect to ``Q``, ``R``, ``N`` and the vehicle parameters (implicit
         differentiation of the Riccati equation, see :mod:`suspjax.controllers.riccati`).
     """
+    q, r = jnp.asarray(Q), jnp.asarray(R)
+    if N is None and q.ndim == 2 and r.ndim == 2:
+        # A zero cross weight is the same design, and the same program as one with a
+        # cross weight: one compile for a config's thesis, physical and custom LQRs.
+        dtype = jnp.result_type(q, r)
+        if not jnp.issubdtype(dtype, jnp.inexact):
+            dtype = jnp.result_type(float)
+        N = np.zeros((q.shape[0], r.shape[0]), dtype)
+    return _design_gain(model, vehicle, q, r, None if N is None else jnp.asarray(N))
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _design_gain(model: Model, vehicle: Any, q, r, n):
+    # One program per model object and shapes: linearisation, weights on the design
+    # basis, Riccati solution and gain (eagerly: ≈ 20 small programs, docs/PERFORMANCE.md
+    # attempt 73); inlined under an outer trace (the LQR tuning loss).
     a, b, _ = model.linearise(vehicle)
-    q, n = jnp.asarray(Q), None if N is None else jnp.asarray(N)
     basis = _design_basis(model, vehicle)
     if basis is not None:
         # Design on the subspace the vehicle's own motion reaches, x = W xi (xi = L x):
@@ -155,7 +173,6 @@ def lqr_gain(model: Model, vehicle: Any, Q, R, N=None) -> jnp.ndarray:
         w, left = basis
         a, b, q = left @ a @ w, left @ b, w.T @ q @ w
         n = None if n is None else w.T @ n
-    r = jnp.asarray(R)
     x = solve_care(a, b, q, r, n)
     r = 0.5 * (r + r.T).astype(x.dtype)
     xb_n = b.T @ x if n is None else b.T @ x + jnp.asarray(n, x.dtype).T
@@ -247,6 +264,14 @@ def physical_weights(
     velocity (a skyhook-like term); the body mode's damping ratio rises from about 0.22 to
     0.65. On a 5 cm raised-cosine step the peak force is below 1 kN.
     """
+    if body_acc is None and force is None:
+        raise ValueError("body_acc and force cannot both be None: the force weight R would be 0")
+    return _physical_weights(model, vehicle, body_acc, susp_travel, tire_deflection, force)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _physical_weights(model: Model, vehicle: Any, body_acc, susp_travel, tire_deflection, force):
+    # one program per model object (``None`` scales are part of its structure)
     n = model.n_corners
     nx = _N_STATE_PER_CORNER * n
     a, b, _ = model.linearise(vehicle)
@@ -254,8 +279,6 @@ def physical_weights(
     q = jnp.zeros((nx, nx), dtype)
     cross = jnp.zeros((nx, n), dtype)
     r = jnp.zeros((n, n), dtype)
-    if body_acc is None and force is None:
-        raise ValueError("body_acc and force cannot both be None: the force weight R would be 0")
     eye = jnp.eye(nx, dtype=dtype)
     if body_acc is not None:
         w = 1.0 / _per_corner(body_acc, n, "body_acc").astype(dtype) ** 2

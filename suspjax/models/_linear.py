@@ -9,15 +9,12 @@ import jax.numpy as jnp
 def jacobians_at_equilibrium(rhs, n_q: int, n_u: int, n_r: int):
     """``(d rhs/dq, d rhs/du, d rhs/dr)`` of ``rhs(q, u, r)`` at ``q = u = r = 0``.
 
-    One compiled program instead of ~1000 dispatched ops: about 6x less CPU when called
-    eagerly (every config build checks ``dt`` on the linearisation); under an outer trace
-    (``jit``, ``grad``) it is inlined as usual.
+    Traced, not compiled on its own: each model jits its whole ``linearise`` once per
+    model object (a closure over the vehicle parameters jitted here compiled again on
+    every call: ≈ 0.15 s per linearisation, docs/PERFORMANCE.md attempt 73).
     """
-
-    def jacobians(q, u, r):
-        return tuple(jax.jacfwd(rhs, argnums=i)(q, u, r) for i in range(3))
-
-    return jax.jit(jacobians)(jnp.zeros((n_q,)), jnp.zeros((n_u,)), jnp.zeros((n_r,)))
+    q, u, r = jnp.zeros((n_q,)), jnp.zeros((n_u,)), jnp.zeros((n_r,))
+    return tuple(jax.jacfwd(rhs, argnums=i)(q, u, r) for i in range(3))
 
 
 def relative_basis_linearisation(rhs, n_q, n_u, n_r, transform, road_map):

@@ -16,6 +16,7 @@ m/s), then ``[u_l, u_r]`` (N) when the actuator lag is on.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from suspjax._pytree import pytree_dataclass
@@ -206,6 +207,8 @@ def front_axle(
         derivative=derivative,
         observe=observe,
         outputs=outputs,
-        linearise=linearise,
+        # one program per model object: eager calls (check_time_step, LQR designs,
+        # reports) compile once, not once per call; inlined under an outer trace
+        linearise=jax.jit(linearise),
         static_tire_load=static_tire_load,
     )

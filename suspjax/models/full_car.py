@@ -39,6 +39,7 @@ designs on that subspace (see docs/MODELS.md, "Full car").
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from suspjax._pytree import pytree_dataclass
@@ -337,7 +338,9 @@ def full_car(
         derivative=derivative,
         observe=observe,
         outputs=outputs,
-        linearise=linearise,
+        # one program per model object: eager calls (check_time_step, LQR designs,
+        # reports) compile once, not once per call; inlined under an outer trace
+        linearise=jax.jit(linearise),
         static_tire_load=static_tire_load,
         relative_basis=relative_basis,
     )

@@ -9,6 +9,7 @@ the first-order actuator lag is on.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from suspjax._pytree import pytree_dataclass
@@ -141,6 +142,8 @@ def quarter_car(
         derivative=derivative,
         observe=observe,
         outputs=outputs,
-        linearise=linearise,
+        # one program per model object: eager calls (check_time_step, LQR designs,
+        # reports) compile once, not once per call; inlined under an outer trace
+        linearise=jax.jit(linearise),
         static_tire_load=static_tire_load,
     )

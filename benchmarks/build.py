@@ -1,0 +1,156 @@
+"""Building a config: the model, its dt check, the scenarios and the controllers (LQR designs).
+
+``suspjax.build.build_all`` runs before anything else in ``python -m suspjax.simulate`` and
+``python -m suspjax.tune``, and in every test that builds a shipped config. Since attempt 73
+each model's ``linearise`` is one jitted program per model object and an LQR design (weights
+and Riccati gain) one program per model object and shapes, where they were ≈ 20 small
+programs per design, compiled again for every linearisation. This times ``build_all`` on
+each shipped config in a fresh process (no compile cache carried over), alternating for
+``--rounds N`` (default 2; 1 with ``--quick``), and with ``--against DIR`` also the
+``suspjax`` found in ``DIR`` (e.g. a ``git worktree`` of an earlier commit) in the same run.
+Reported: wall and CPU seconds, the programs XLA compiled and their compile seconds
+(``jax.monitoring``), and a SHA-256 of the LQR gains (float32: a different program may
+round them differently, so the maximum relative difference between the two is printed).
+
+    python benchmarks/build.py [--quick] [--rounds N] [--against DIR] [--cpu-threads N]
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+
+from _common import ROOT, int_option, setup, table, without, worker, write_json  # noqa: I001
+
+ARGS = sys.argv[1:]
+WORKER = "--worker" in ARGS
+ROUNDS = int_option(ARGS, "--rounds") or (1 if "--quick" in ARGS else 2)
+CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
+
+
+def _option(name: str) -> str | None:
+    if name not in ARGS:
+        return None
+    i = ARGS.index(name) + 1
+    if i >= len(ARGS):
+        raise SystemExit(f"{name}: give a folder")
+    return ARGS[i]
+
+
+def _launch() -> int:
+    against = _option("--against")
+    if against is not None and not os.path.isdir(against):
+        raise SystemExit(f"--against {against!r}: not a folder")
+    passed = without(without(ARGS, "--rounds"), "--against")
+    codes = {"this checkout": None}
+    if against is not None:
+        import subprocess
+
+        rev = subprocess.run(
+            ["git", "-C", against, "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+        )
+        label = f"commit {rev.stdout.strip()}" if rev.returncode == 0 else against
+        codes[label] = os.path.abspath(against)
+    runs: dict[str, dict[str, list[dict]]] = {c: {} for c in codes}
+    for _ in range(ROUNDS):
+        for config in CONFIGS:
+            for code, path in codes.items():
+                env = None
+                if path is not None:
+                    env = dict(os.environ, PYTHONPATH=path)
+                cmd = [sys.executable, __file__, *passed, "--worker", str(config)]
+                result = worker(cmd, env=env)
+                if result is None:
+                    return 1
+                runs[code].setdefault(config.name, []).append(result)
+    rows = []
+    for config in CONFIGS:
+        for code in codes:
+            best = min(runs[code][config.name], key=lambda r: r["wall_s"])
+            rows.append({"config": config.name, "code": code, **best})
+    print(
+        table(
+            rows,
+            [
+                ("config", "config"),
+                ("code", "suspjax"),
+                ("lqr_designs", "LQR designs"),
+                ("compiles", "XLA compiles"),
+                ("compile_s", "XLA compile s"),
+                ("wall_s", "build_all s"),
+                ("cpu_s", "CPU s"),
+            ],
+        )
+    )
+    if against is not None:
+        import numpy as np
+
+        for config in CONFIGS:
+            gains = [runs[c][config.name][0]["gains"] for c in codes]
+            worst = 0.0
+            for name, k in gains[0].items():
+                a, b = np.asarray(k), np.asarray(gains[1][name])
+                worst = max(worst, float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-30)))
+            print(f"{config.name}: LQR gains differ by at most {worst:.1e} (relative)")
+    first = rows[0]
+    write_json(
+        "build" + first["threads_suffix"],
+        {
+            "machine": first["machine"],
+            "rounds": ROUNDS,
+            "codes": codes,
+            "runs": runs,
+            "rows": rows,
+        },
+    )
+    return 0
+
+
+if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
+    sys.exit(_launch())
+
+OPTS = setup(ARGS)
+
+import numpy as np  # noqa: E402
+from _common import compile_durations, machine, threads_suffix  # noqa: E402
+
+from suspjax.build import build_all  # noqa: E402
+from suspjax.config import load_config  # noqa: E402
+
+
+def main():
+    cfg = load_config(ARGS[ARGS.index("--worker") + 1])
+    compiles = compile_durations()
+    c0, t0 = time.process_time(), time.perf_counter()
+    _, _, _, controllers = build_all(cfg)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    gains = {}
+    for c in controllers:
+        if c.spec["type"] == "lqr":
+            params = getattr(c.params, "base", c.params)  # a preview wraps the LQR's params
+            gains[c.name] = np.asarray(params.gain).tolist()
+    print(
+        json.dumps(
+            {
+                "lqr_designs": sum(
+                    c.spec["type"] == "lqr" and c.spec["weights"] != "printed_gain"
+                    for c in controllers
+                ),
+                "compiles": len(compiles),
+                "compile_s": sum(compiles),
+                "wall_s": wall,
+                "cpu_s": cpu,
+                "gains": gains,
+                "gains_sha256": hashlib.sha256(json.dumps(gains).encode()).hexdigest(),
+                "machine": machine(),
+                "threads_suffix": threads_suffix(),
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
