@@ -11,7 +11,7 @@ def jacobians_at_equilibrium(rhs, n_q: int, n_u: int, n_r: int):
 
     Traced, not compiled on its own: each model jits its whole ``linearise`` once per
     model object (a closure over the vehicle parameters jitted here compiled again on
-    every call: ≈ 0.15 s per linearisation, docs/PERFORMANCE.md attempt 73).
+    every call: 0.15–0.25 s per linearisation, docs/PERFORMANCE.md attempt 73).
     """
     q, u, r = jnp.zeros((n_q,)), jnp.zeros((n_u,)), jnp.zeros((n_r,))
     return tuple(jax.jacfwd(rhs, argnums=i)(q, u, r) for i in range(3))
