@@ -2,15 +2,17 @@
 
 ``suspjax.build.build_all`` runs before anything else in ``python -m suspjax.simulate`` and
 ``python -m suspjax.tune``, and in every test that builds a shipped config. Since attempt 73
-each model's ``linearise`` is one jitted program per model object and an LQR design (weights
-and Riccati gain) one program per model object and shapes, where they were ≈ 20 small
-programs per design, compiled again for every linearisation. This times ``build_all`` on
+each model's ``linearise`` is one jitted program per model object and an LQR design's
+array part (weights; Riccati solution and gain) one program per shape, where a design was
+≈ 20 small programs and every linearisation compiled again. This times ``build_all`` on
 each shipped config in a fresh process (no compile cache carried over), alternating for
 ``--rounds N`` (default 2; 1 with ``--quick``), and with ``--against DIR`` also the
 ``suspjax`` found in ``DIR`` (e.g. a ``git worktree`` of an earlier commit) in the same run.
 Reported: wall and CPU seconds, the programs XLA compiled and their compile seconds
-(``jax.monitoring``), and a SHA-256 of the LQR gains (float32: a different program may
-round them differently, so the maximum relative difference between the two is printed).
+(``jax.monitoring``), and a SHA-256 of the LQR gains; with ``--against``, the largest
+relative difference of the two checkouts' gains (float32 designs: since attempt 73 the
+vehicle parameters enter the linearisation as float32 arguments, where Python-float
+arithmetic on them was folded into its constants before).
 
     python benchmarks/build.py [--quick] [--rounds N] [--against DIR] [--cpu-threads N]
 """
@@ -65,6 +67,8 @@ def _launch() -> int:
                 result = worker(cmd, env=env)
                 if result is None:
                     return 1
+                if path is not None and not result["suspjax"].startswith(path + os.sep):
+                    raise SystemExit(f"--against {against}: imported {result['suspjax']}")
                 runs[code].setdefault(config.name, []).append(result)
     rows = []
     for config in CONFIGS:
@@ -101,7 +105,7 @@ def _launch() -> int:
         {
             "machine": first["machine"],
             "rounds": ROUNDS,
-            "codes": codes,
+            "codes": list(codes),
             "runs": runs,
             "rows": rows,
         },
@@ -117,6 +121,7 @@ OPTS = setup(ARGS)
 import numpy as np  # noqa: E402
 from _common import compile_durations, machine, threads_suffix  # noqa: E402
 
+import suspjax  # noqa: E402
 from suspjax.build import build_all  # noqa: E402
 from suspjax.config import load_config  # noqa: E402
 
@@ -144,6 +149,7 @@ def main():
                 "wall_s": wall,
                 "cpu_s": cpu,
                 "gains": gains,
+                "suspjax": suspjax.__file__,
                 "gains_sha256": hashlib.sha256(json.dumps(gains).encode()).hexdigest(),
                 "machine": machine(),
                 "threads_suffix": threads_suffix(),

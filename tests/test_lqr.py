@@ -474,22 +474,31 @@ def test_jit_compiles_once():
     assert not np.allclose(np.asarray(k1), np.asarray(k2))
 
 
-def test_eager_designs_compile_once_per_model():
-    """Called eagerly (as ``suspjax.build`` does), a model's linearisation is one program
-    per model object, and its LQR designs one per model and shapes: with and without a
-    cross weight alike (the thesis and the physical weights share it)."""
+def test_eager_designs_compile_once_per_shape():
+    """Called eagerly (as ``suspjax.build`` does), a model's linearisation is one program per
+    model object, and the designs' array part one per shape, whichever model object and
+    whether or not a cross weight is given; a design without one is scipy's."""
     model = front_axle()
     vehicle = model.default_params()
-    a1, _, _ = model.linearise(vehicle)
+    a1, b1, _ = model.linearise(vehicle)
     a2, _, _ = model.linearise(dataclasses.replace(vehicle, sprung_mass=400.0))
     assert model.linearise._cache_size() == 1
     assert not np.allclose(np.asarray(a1), np.asarray(a2))
-    before = lqr._design_gain._cache_size()
-    k_thesis = lqr.lqr_gain(model, vehicle, *lqr.thesis_weights(model))
-    k_physical = lqr.lqr_gain(model, vehicle, *lqr.physical_weights(model, vehicle))
-    assert lqr._design_gain._cache_size() == before + 1
-    # a zero cross weight is the design without one (scipy's, as the tests above check)
     q, r, _ = lqr.thesis_weights(model)
-    k_zero = lqr.lqr_gain(model, vehicle, q, r, jnp.zeros((8, 2)))
-    np.testing.assert_array_equal(np.asarray(k_zero), np.asarray(k_thesis))
+    k_thesis = lqr.lqr_gain(model, vehicle, q, r)
+    designs = lqr._gain._cache_size()
+    k_physical = lqr.lqr_gain(model, vehicle, *lqr.physical_weights(model, vehicle))
+    assert lqr._gain._cache_size() == designs  # with a cross weight: the same program
+    sizes = lqr._gain._cache_size(), lqr._physical_weights._cache_size()
+    other = front_axle()  # a new model object with the same shapes: no new design program
+    k_other = lqr.lqr_gain(other, vehicle, *lqr.physical_weights(other, vehicle))
+    assert (lqr._gain._cache_size(), lqr._physical_weights._cache_size()) == sizes
+    assert other.linearise._cache_size() == 1
+    np.testing.assert_array_equal(np.asarray(k_other), np.asarray(k_physical))
+    a, b = np.asarray(a1, np.float64), np.asarray(b1, np.float64)
+    x = scipy.linalg.solve_continuous_are(a, b, np.asarray(q, np.float64), np.eye(2))
+    assert _rel(k_thesis, b.T @ x) < 1e-4  # float32
     assert not np.allclose(np.asarray(k_thesis), np.asarray(k_physical))
+    for bad in ((jnp.eye(7), r, None, "Q"), (q, r, jnp.zeros((8, 3)), "N")):
+        with pytest.raises(ValueError, match=f"{bad[3]} must have shape"):
+            lqr.lqr_gain(model, vehicle, *bad[:3])

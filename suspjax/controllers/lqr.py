@@ -25,7 +25,6 @@ Weights (all return :class:`LQRWeights`, to unpack into :func:`lqr_gain`):
 
 from __future__ import annotations
 
-import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -148,36 +147,40 @@ def lqr_gain(model: Model, vehicle: Any, Q, R, N=None) -> jnp.ndarray:
         with respect to ``Q``, ``R``, ``N`` and the vehicle parameters (implicit
         differentiation of the Riccati equation, see :mod:`suspjax.controllers.riccati`).
     """
+    nx, nu = _N_STATE_PER_CORNER * model.n_corners, model.n_corners
     q, r = jnp.asarray(Q), jnp.asarray(R)
-    if N is None and q.ndim == 2 and r.ndim == 2:
-        # A zero cross weight is the same design, and the same program as one with a
-        # cross weight: one compile for a config's thesis, physical and custom LQRs.
-        dtype = jnp.result_type(q, r)
-        if not jnp.issubdtype(dtype, jnp.inexact):
-            dtype = jnp.result_type(float)
-        N = np.zeros((q.shape[0], r.shape[0]), dtype)
-    return _design_gain(model, vehicle, q, r, None if N is None else jnp.asarray(N))
-
-
-@functools.partial(jax.jit, static_argnums=0)
-def _design_gain(model: Model, vehicle: Any, q, r, n):
-    # One program per model object and shapes: linearisation, weights on the design
-    # basis, Riccati solution and gain (eagerly: ≈ 20 small programs, docs/PERFORMANCE.md
-    # attempt 73); inlined under an outer trace (the LQR tuning loss).
+    dtype = jnp.result_type(q, r)
+    if not jnp.issubdtype(dtype, jnp.inexact):
+        dtype = jnp.result_type(float)
+    # A zero cross weight is the design without one: every design is the same program.
+    n = jnp.asarray(np.zeros((nx, nu), dtype) if N is None else N)
+    for name, value, shape in (("Q", q, (nx, nx)), ("R", r, (nu, nu)), ("N", n, (nx, nu))):
+        if value.shape != shape:
+            raise ValueError(
+                f"{name} must have shape {shape} on the {model.name} model, got {value.shape}"
+            )
     a, b, _ = model.linearise(vehicle)
-    basis = _design_basis(model, vehicle)
-    if basis is not None:
+    relative = getattr(model, "relative_basis", None)
+    return _gain(a, b, q, r, n, None if relative is None else relative(vehicle))
+
+
+@jax.jit
+def _gain(a, b, q, r, n, w):
+    # Arrays only (the model's part, its linearisation, is compiled per model object), so
+    # one program per shape serves every model object and weight set of a process: ≈ 20
+    # small programs eagerly, docs/PERFORMANCE.md attempt 73. Inlined under an outer trace
+    # (the LQR tuning loss).
+    left = None
+    if w is not None:
         # Design on the subspace the vehicle's own motion reaches, x = W xi (xi = L x):
         # the directions outside it (the full car's warp) are uncontrollable and get no
         # feedback, K = K_xi L.
-        w, left = basis
-        a, b, q = left @ a @ w, left @ b, w.T @ q @ w
-        n = None if n is None else w.T @ n
+        w, left = _left_inverse(w)
+        a, b, q, n = left @ a @ w, left @ b, w.T @ q @ w, w.T @ n
     x = solve_care(a, b, q, r, n)
     r = 0.5 * (r + r.T).astype(x.dtype)
-    xb_n = b.T @ x if n is None else b.T @ x + jnp.asarray(n, x.dtype).T
-    gain = jnp.linalg.solve(r, xb_n)
-    return gain if basis is None else gain @ basis[1]
+    gain = jnp.linalg.solve(r, b.T @ x + jnp.asarray(n, x.dtype).T)
+    return gain if left is None else gain @ left
 
 
 def _design_basis(model: Model, vehicle: Any):
@@ -185,7 +188,11 @@ def _design_basis(model: Model, vehicle: Any):
     ``None`` when the relative basis is a minimal state (``model.relative_basis`` is None)."""
     if getattr(model, "relative_basis", None) is None:
         return None
-    w = jnp.asarray(model.relative_basis(vehicle))
+    return _left_inverse(model.relative_basis(vehicle))
+
+
+def _left_inverse(w):
+    w = jnp.asarray(w)
     return w, jnp.linalg.solve(w.T @ w, w.T)
 
 
@@ -266,15 +273,15 @@ def physical_weights(
     """
     if body_acc is None and force is None:
         raise ValueError("body_acc and force cannot both be None: the force weight R would be 0")
-    return _physical_weights(model, vehicle, body_acc, susp_travel, tire_deflection, force)
-
-
-@functools.partial(jax.jit, static_argnums=0)
-def _physical_weights(model: Model, vehicle: Any, body_acc, susp_travel, tire_deflection, force):
-    # one program per model object (``None`` scales are part of its structure)
-    n = model.n_corners
-    nx = _N_STATE_PER_CORNER * n
     a, b, _ = model.linearise(vehicle)
+    return _physical_weights(a, b, body_acc, susp_travel, tire_deflection, force)
+
+
+@jax.jit
+def _physical_weights(a, b, body_acc, susp_travel, tire_deflection, force):
+    # one program per shape, whichever model object (``None`` scales are its structure)
+    n = b.shape[1]
+    nx = _N_STATE_PER_CORNER * n
     dtype = a.dtype
     q = jnp.zeros((nx, nx), dtype)
     cross = jnp.zeros((nx, n), dtype)

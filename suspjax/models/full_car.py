@@ -342,5 +342,5 @@ def full_car(
         # reports) compile once, not once per call; inlined under an outer trace
         linearise=jax.jit(linearise),
         static_tire_load=static_tire_load,
-        relative_basis=relative_basis,
+        relative_basis=jax.jit(relative_basis),  # as linearise
     )
