@@ -33,6 +33,7 @@ JOBS = [
     ("derivative_free.py", []),
     ("evaluation.py", []),
     ("build.py", []),
+    ("tuning_compile.py", []),
 ]
 
 
@@ -63,6 +64,7 @@ def summary() -> str:
     scaling = load("gradient_scaling_1thread") or load("gradient_scaling")
     scoring = load("evaluation")
     building = load("build")
+    compiling = load("tuning_compile")
     peers, grad, tun, dfo, ceil = (
         load(n) for n in ("peers", "gradient", "tuning", "derivative_free", "ceiling")
     )
@@ -221,6 +223,19 @@ def summary() -> str:
             lines.append(
                 f"| {r['config']} | {r['code']} | {r['lqr_designs']} | {r['compiles']} | "
                 f"{r['compile_s']:.1f} | {r['wall_s']:.1f} |"
+            )
+        lines.append("")
+    if compiling:
+        lines.append(
+            "| compiling the tuning step (fresh processes, median) | suspjax | processes | "
+            "trace s | lower s | XLA s | total s (range) | step s |"
+        )
+        lines.append("|---|---|---|---|---|---|---|---|")
+        for r in compiling["rows"]:
+            lines.append(
+                f"| front axle FLC, 16 × 3 s | {r['code']} | {r['rounds']} | "
+                f"{r['trace_s']:.2f} | {r['lower_s']:.2f} | {r['xla_s']:.2f} | "
+                f"{r['total_s']:.2f} ({r['total_range']}) | {r['step_s'] * 1e3:.1f} ms |"
             )
         lines.append("")
     if ceil and cl:

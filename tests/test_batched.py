@@ -7,6 +7,8 @@ Reference: ``suspjax.rollout.simulate_batch`` + ``suspjax.metrics.metrics_batch`
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -344,6 +346,61 @@ def test_vehicle_gradient_with_chunk_checkpoints():
     got = jax.jit(jax.grad(lambda q: loss(q, road_batch)[0]))(point)
     for name in point:
         np.testing.assert_allclose(got[name], want[name], rtol=1e-9, err_msg=name)
+
+
+def test_adjoint_time_loop_equals_reverse_mode_for_every_input():
+    """``checkpoint="adjoint"`` is one custom VJP over the whole time loop with a hand-built
+    reverse loop (suspjax.fast.adjoint, attempt 74). Its cotangents equal JAX's own reverse
+    mode through the same loop (``checkpoint="step"``) for the roads, the controller's and
+    the vehicle's parameters, through every metric (maxima and the step response's integer
+    accumulators included), the cost, a returned trajectory and the final state, with a
+    chunk length that leaves a remainder (293 steps: four chunks of 70 and 13 steps). The
+    skyhook controller keeps the programs small; the FLC's path is the tuning tests'."""
+    vehicle = front_axle().default_params()
+    road_batch = _roads(2, duration=0.293)
+    n_steps = (road_batch.shape[1] - 1) // 2
+    assert n_steps % fast.pick_chunk(n_steps, 70) == 13
+
+    def scalar(checkpoint, r, params, veh):
+        res = fast.simulate(
+            fast.front_axle(),
+            veh,
+            fast.skyhook(),
+            params,
+            r,
+            DT,
+            step_like=True,
+            skip=SKIP,
+            outputs=("body_acc",),
+            cost=SPEC,
+            checkpoint=checkpoint,
+            chunk=70,
+        )
+        parts = jax.tree_util.tree_leaves((res.metrics, res.cost))
+        return (
+            sum(jnp.sum(p) for p in parts)
+            + 10.0 * jnp.sum(res.outputs["body_acc"] ** 2)
+            + jnp.sum(res.final_state)
+        )
+
+    args = (road_batch, SkyhookParams(jnp.asarray(2500.0)), vehicle)
+    grads = {
+        ck: jax.jit(jax.value_and_grad(partial(scalar, ck), argnums=(0, 1, 2)))(*args)
+        for ck in ("adjoint", "step")
+    }
+    (v_adj, g_adj), (v_step, g_step) = grads["adjoint"], grads["step"]
+    np.testing.assert_allclose(v_adj, v_step, rtol=1e-13)
+    pairs = zip(
+        jax.tree_util.tree_leaves_with_path(g_adj), jax.tree_util.tree_leaves(g_step), strict=True
+    )
+    nonzero = 0
+    for (path, a), b in pairs:
+        scale = float(np.max(np.abs(b)))
+        nonzero += scale > 0
+        np.testing.assert_allclose(
+            a, b, rtol=1e-10, atol=1e-12 * scale, err_msg=jax.tree_util.keystr(path)
+        )
+    assert nonzero >= 12  # the roads, the skyhook gain, the vehicle's masses and rates
 
 
 def _assert_jvp_matches_central_difference(fn, h=1e-6):

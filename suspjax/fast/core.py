@@ -16,7 +16,8 @@ Same closed loop as :func:`suspjax.rollout.simulate` + :func:`suspjax.metrics.co
   partial sums are added per chunk (two-level summation: better float32 accuracy), and in
   reverse mode ``jax.checkpoint`` keeps only each step's carry (``checkpoint="step"``) or
   only the chunk boundaries (``"chunk"``, ``"both"``: ``O(B × chunk)`` memory instead of
-  ``O(B × n_steps)``).
+  ``O(B × n_steps)``); ``"adjoint"`` keeps each step's carry too, in a time loop with a
+  hand-built reverse pass (:mod:`suspjax.fast.adjoint`).
 
 Accumulation order differs from the per-road code, so results agree to rounding (tested in
 float64 against the per-road simulator, metrics and cost).
@@ -33,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from suspjax.cost import TERMS, CostSpec
+from suspjax.fast.adjoint import LoopPlan, segments, time_loop
 from suspjax.fast.controllers import STACK_BELOW, FastController, check_stack
 from suspjax.fast.models import FastModel, rk4
 from suspjax.iso2631 import _normal_form
@@ -303,11 +305,6 @@ def _ct_fence_bwd(one, ct):
 _ct_fence.defvjp(_ct_fence_fwd, _ct_fence_bwd)
 
 
-@partial(jax.custom_vjp, nondiff_argnums=(0, 1))
-def _recomputed(fn, fn_bwd, consts, consts_bwd, carry, xs):
-    return fn(carry, xs, *consts)
-
-
 @jax.custom_jvp
 def _forward_fence(one, value):
     """``value / one``: a fence in the forward pass only. Its tangent is the input's, so the
@@ -322,60 +319,6 @@ def _forward_fence(one, value):
 def _forward_fence_jvp(primals, tangents):
     one, value = primals
     return value / one, tangents[1]  # d(v / 1) = dv: `one` is a constant 1
-
-
-def _stackable(values):
-    return (
-        isinstance(values, tuple)
-        and len(values) > 1
-        and all(v.shape == values[0].shape and v.dtype == values[0].dtype for v in values)
-    )
-
-
-def _recomputed_fwd(fn, fn_bwd, consts, consts_bwd, carry, xs):
-    saved = carry
-    # The plant state (the carry's first entry) is saved as one stacked array: one store
-    # per step instead of one per state variable (attempt 55: gradient -1 %).
-    if _stackable(carry[0]):
-        saved = (jnp.stack(carry[0]),) + tuple(carry[1:])
-    return fn(carry, xs, *consts), (consts, consts_bwd, saved, xs)
-
-
-def _recomputed_bwd(fn, fn_bwd, res, ct):
-    consts, consts_bwd, carry, xs = res
-    if not isinstance(carry[0], tuple):  # stacked by _recomputed_fwd
-        carry = (tuple(carry[0]),) + tuple(carry[1:])
-    _, vjp = jax.vjp(lambda c, x, k: fn_bwd(c, x, *k), carry, xs, consts_bwd)
-    ct_carry, ct_xs, ct_consts = vjp(ct)
-    # consts and consts_bwd hold the same closed-over values: the cotangent goes to one
-    return jax.tree_util.tree_map(_zero_cotangent, consts), ct_consts, ct_carry, ct_xs
-
-
-def _zero_cotangent(x):
-    if jnp.issubdtype(x.dtype, jnp.inexact):
-        return jnp.zeros_like(x)
-    return np.zeros(x.shape, jax.dtypes.float0)
-
-
-_recomputed.defvjp(_recomputed_fwd, _recomputed_bwd)
-
-
-def _primal_forward(step, step_bwd=None):
-    """``step`` stored as ``jax.checkpoint`` stores it (the carry), but whose forward in
-    reverse mode is the plain primal: under ``jax.checkpoint`` the forward pass runs the
-    JVP-traced step, i.e. the custom-VJP rules' forward forms (the fuzzy inference's
-    residual form), ≈ 1.7× the forward's operations (attempt 35). The backward pass
-    differentiates ``step_bwd`` (default ``step``), which must compute the same function:
-    it may place its fences differently for the recompute (attempt 57)."""
-
-    def wrapped(carry, xs):
-        fn, consts = jax.closure_convert(step, carry, xs)
-        fb, consts_b = (
-            (fn, consts) if step_bwd is None else jax.closure_convert(step_bwd, carry, xs)
-        )
-        return _recomputed(fn, fb, tuple(consts), tuple(consts_b), carry, xs)
-
-    return wrapped
 
 
 #: The values of :func:`simulate`'s ``checkpoint``.
@@ -620,19 +563,12 @@ def _simulate_block(
     step_fn = step
     if checkpoint in ("step", "both"):
         step_fn = jax.checkpoint(step, prevent_cse=False)
-    elif checkpoint == "adjoint":
-        # a recompute variant for small batches (lean) and wide ones with per-road copies
-        variant = small or per_road
-        step_fn = _primal_forward(step, partial(step, recompute=True) if variant else None)
 
     def run_steps(carry, start, length):
-        seg = jax.lax.dynamic_slice_in_dim(roads, 2 * start, 2 * length + 1, axis=1)
-        seg = jnp.moveaxis(seg, 0, -1)  # (2 length + 1, n_corners, B): time-major
-        ks = start + jnp.arange(length, dtype=jnp.int32)
         state, ctrl_state, held, wk_state, totals, first_bad = carry
         inner0 = (state, ctrl_state, held, wk_state, accumulator.identity(zero), first_bad)
         (state, ctrl_state, held, wk_state, part, first_bad), ys = jax.lax.scan(
-            step_fn, inner0, (seg[0:-1:2], seg[1::2], seg[2::2], ks), unroll=unroll
+            step_fn, inner0, segments(roads, start, length), unroll=unroll
         )
         totals = accumulator.combine(totals, part)
         return (state, ctrl_state, held, wk_state, totals, first_bad), ys
@@ -664,11 +600,27 @@ def _simulate_block(
         accumulator.identity(zero),
         jnp.full((batch,), n_steps, jnp.int32),
     )
-    carry, ys = jax.lax.scan(chunk_body, carry, jnp.arange(n_chunks, dtype=jnp.int32))
+    if checkpoint == "adjoint":
+        # the whole time loop as one custom VJP (attempt 74), whose backward re-runs each
+        # step: a recompute variant for small batches (lean) and wide ones (per-road copies)
+        step_bwd = partial(step, recompute=True) if small or per_road else step
+        xs0 = jax.tree_util.tree_map(lambda x: x[0], segments(roads, 0, 1))
+        fn, consts = jax.closure_convert(step, carry, xs0)
+        fn_bwd, consts_bwd = jax.closure_convert(step_bwd, carry, xs0)
+        plan = LoopPlan(
+            k_len, n_chunks, rest, unroll, batch, dtype, accumulator.identity, accumulator.combine
+        )
+        carry, (ys, ys_rest) = time_loop(
+            fn, fn_bwd, plan, tuple(consts), tuple(consts_bwd), carry, roads
+        )
+    else:
+        carry, ys = jax.lax.scan(chunk_body, carry, jnp.arange(n_chunks, dtype=jnp.int32))
+        ys_rest = None
+        if rest:
+            tail = jax.checkpoint(run_steps, static_argnums=(2,)) if remat_chunks else run_steps
+            carry, ys_rest = tail(carry, n_chunks * k_len, rest)
     ys = jax.tree_util.tree_map(lambda y: y.reshape((n_chunks * k_len,) + y.shape[2:]), ys)
     if rest:
-        tail_body = jax.checkpoint(run_steps, static_argnums=(2,)) if remat_chunks else run_steps
-        carry, ys_rest = tail_body(carry, n_chunks * k_len, rest)
         ys = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), ys, ys_rest)
     final_state, _, _, _, acc, first_bad = carry
 
@@ -774,11 +726,13 @@ def simulate(
             (the step is recomputed in the backward pass), ``"chunk"`` only each chunk's
             first carry (the chunk is recomputed, storing its steps), ``"both"`` (chunk
             boundaries, then per step: the least memory, one more forward), ``None``
-            every intermediate of every step, ``"adjoint"`` as ``"step"`` but the forward
-            pass in reverse mode runs the plain primal step, not its JVP-traced form (whose
-            custom-VJP rules compute their residuals: 1.7× the forward's operations), and the
-            backward applies ``jax.vjp`` of the recomputed step (docs/PERFORMANCE.md,
-            attempt 35). Above ``STACK_BELOW`` roads, ``"adjoint"``, ``"both"`` and
+            every intermediate of every step, ``"adjoint"`` as ``"step"`` but the whole
+            time loop is one custom VJP (:mod:`suspjax.fast.adjoint`): its forward pass
+            runs the plain primal step, not its JVP-traced form (whose custom-VJP rules
+            compute their residuals: 1.7× the forward's operations), storing each step's
+            carry, and its backward is one reverse loop applying ``jax.vjp`` of the
+            recomputed step (docs/PERFORMANCE.md, attempts 35, 74: the step is traced
+            twice, not four times). Above ``STACK_BELOW`` roads, ``"adjoint"``, ``"both"`` and
             ``"chunk"`` carry the Wk filters' state as separate rows, and ``"adjoint"``'s
             recompute reads per-road copies of the controller's parameters, so their
             cotangents are reduced once, not per step (attempts 60-61).

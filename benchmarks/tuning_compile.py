@@ -1,0 +1,157 @@
+"""The tuning step's compile, phase by phase, in fresh processes (issue 7's "compile ≤ 5 s").
+
+The step is the one ``python -m suspjax.tune configs/front_axle.yaml`` compiles for the FLC:
+``suspjax.tuning.make_step`` over ``suspjax.fast.make_loss``'s defaults (the thesis FLC,
+every group free), 16 roads × 3 s sampled inside it by the fast generator, adam,
+``compiler_options="auto"`` (as ``benchmarks/gradient.py``'s "Compile of the whole tuning
+step" rows). Each worker is a fresh process (nothing cached) that times JAX's tracing
+(``jit(...).trace``), lowering to StableHLO, and XLA's compile separately, then the step's
+run time (minimum of 10 calls). Workers alternate for ``--rounds N`` (default 3; 1 with
+``--quick``); with ``--against DIR`` the ``suspjax`` found in ``DIR`` (e.g. a
+``git worktree`` of an earlier commit) alternates with this checkout in the same run, and
+the largest relative difference of the two steps' updated parameters is printed.
+
+    python benchmarks/tuning_compile.py [--quick] [--rounds N] [--against DIR]
+                                        [--cpu-threads N]
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import sys
+import time
+
+from _common import int_option, setup, table, without, worker, write_json  # noqa: I001
+
+ARGS = sys.argv[1:]
+WORKER = "--worker" in ARGS
+ROUNDS = int_option(ARGS, "--rounds") or (1 if "--quick" in ARGS else 3)
+PHASES = ("trace_s", "lower_s", "xla_s", "total_s")
+
+
+def _against() -> str | None:
+    if "--against" not in ARGS:
+        return None
+    i = ARGS.index("--against") + 1
+    if i >= len(ARGS) or not os.path.isdir(ARGS[i]):
+        raise SystemExit(f"--against: give a folder (got {ARGS[i] if i < len(ARGS) else None!r})")
+    return os.path.abspath(ARGS[i])
+
+
+def _launch() -> int:
+    against = _against()
+    passed = without(without(ARGS, "--rounds"), "--against")
+    codes = {"this checkout": None}
+    if against is not None:
+        import subprocess
+
+        rev = subprocess.run(
+            ["git", "-C", against, "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+        )
+        codes[f"commit {rev.stdout.strip()}" if rev.returncode == 0 else against] = against
+    runs: dict[str, list[dict]] = {c: [] for c in codes}
+    for _ in range(ROUNDS):
+        for code, path in codes.items():
+            env = None if path is None else dict(os.environ, PYTHONPATH=path)
+            result = worker([sys.executable, __file__, *passed, "--worker"], env=env)
+            if result is None:
+                return 1
+            if path is not None and not result["suspjax"].startswith(path + os.sep):
+                raise SystemExit(f"--against {against}: imported {result['suspjax']}")
+            runs[code].append(result)
+    rows = []
+    for code, results in runs.items():
+        row = {"code": code, "rounds": len(results)}
+        for key in (*PHASES, "step_s"):
+            values = [r[key] for r in results]
+            row[key] = statistics.median(values)
+            row[key.replace("_s", "_range")] = f"{min(values):.2f}–{max(values):.2f}"
+        rows.append(row)
+    print(
+        table(
+            rows,
+            [
+                ("code", "suspjax"),
+                ("rounds", "processes"),
+                ("trace_s", "trace s (median)"),
+                ("lower_s", "lower s"),
+                ("xla_s", "XLA s"),
+                ("total_s", "total s"),
+                ("total_range", "total s (range)"),
+                ("step_s", "step s"),
+            ],
+        )
+    )
+    if against is not None:
+        import numpy as np
+
+        a, b = (runs[c][0]["updated"] for c in codes)
+        worst = max(
+            float(np.max(np.abs(np.subtract(a[k], b[k]))) / max(np.max(np.abs(b[k])), 1e-30))
+            for k in a
+        )
+        print(f"updated parameters differ by at most {worst:.1e} (relative)")
+    first = next(iter(runs.values()))[0]
+    write_json(
+        "tuning_compile" + first["threads_suffix"],
+        {"machine": first["machine"], "rounds": ROUNDS, "runs": runs, "rows": rows},
+    )
+    return 0
+
+
+if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
+    sys.exit(_launch())
+
+OPTS = setup(ARGS)
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from _common import block, machine, threads_suffix  # noqa: E402
+from gradient import DT, SPEC, TUNABLE, VEHICLE  # noqa: E402
+
+import suspjax  # noqa: E402
+from suspjax import fast  # noqa: E402
+from suspjax.tune_setup import road_sampler  # noqa: E402
+from suspjax.tuning import OptimiserSpec, make_optimiser, make_step  # noqa: E402
+
+
+def main() -> dict:
+    loss = fast.make_loss(fast.front_axle(), fast.fuzzy_controller(), TUNABLE, VEHICLE, DT, SPEC)
+    options = dict(road_class="C", speed=20.0, n_wheels=2, tracks="correlated", correlation=0.5)
+    sample = road_sampler(3.0, DT, 16, options, jnp.float32)
+    optimiser = make_optimiser(OptimiserSpec("adam", 0.05, "cosine", 1.0, 150, 40, 0.0))
+    raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
+    step = make_step(loss, optimiser, sample, compiler_options="auto")
+    args = (raw, optimiser.init(raw), jax.random.PRNGKey(0), jnp.asarray(0, jnp.int32))
+    t0 = time.perf_counter()
+    traced = step.trace(*args)
+    t1 = time.perf_counter()
+    lowered = traced.lower()
+    t2 = time.perf_counter()
+    compiled = lowered.compile()
+    t3 = time.perf_counter()
+    updated, _, _ = block(compiled(*args))
+    runs = []
+    for _ in range(10):
+        s0 = time.perf_counter()
+        block(compiled(*args))
+        runs.append(time.perf_counter() - s0)
+    return {
+        "machine": machine(),
+        "threads_suffix": threads_suffix(),
+        "suspjax": suspjax.__file__,
+        "trace_s": t1 - t0,
+        "lower_s": t2 - t1,
+        "xla_s": t3 - t2,
+        "total_s": t3 - t0,
+        "step_s": min(runs),
+        "load": os.getloadavg()[0],
+        "updated": {k: np.asarray(v).tolist() for k, v in updated.items()},
+    }
+
+
+if __name__ == "__main__":
+    print(json.dumps(main()))
