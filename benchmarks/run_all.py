@@ -228,7 +228,7 @@ def summary() -> str:
     if compiling:
         lines.append(
             "| compiling the tuning step (fresh processes, median) | suspjax | processes | "
-            "trace s | lower s | XLA s | total s (range) | step s |"
+            "trace s | lower s | XLA s | total s (range) | step |"
         )
         lines.append("|---|---|---|---|---|---|---|---|")
         for r in compiling["rows"]:

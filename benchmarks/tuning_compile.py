@@ -8,8 +8,10 @@ step" rows). Each worker is a fresh process (nothing cached) that times JAX's tr
 (``jit(...).trace``), lowering to StableHLO, and XLA's compile separately, then the step's
 run time (minimum of 10 calls). Workers alternate for ``--rounds N`` (default 3; 1 with
 ``--quick``); with ``--against DIR`` the ``suspjax`` found in ``DIR`` (e.g. a
-``git worktree`` of an earlier commit) alternates with this checkout in the same run, and
-the largest relative difference of the two steps' updated parameters is printed.
+``git worktree`` of an earlier commit) alternates with this checkout in the same run (each
+round switching which goes first; every worker checks which ``suspjax`` it imported), and
+the largest relative difference of the two steps' updated parameters is printed. Each
+checkout is labelled by its commit; the JSON holds every process's figures.
 
     python benchmarks/tuning_compile.py [--quick] [--rounds N] [--against DIR]
                                         [--cpu-threads N]
@@ -40,26 +42,37 @@ def _against() -> str | None:
     return os.path.abspath(ARGS[i])
 
 
+def _commit(path: str) -> str:
+    import subprocess
+
+    rev = subprocess.run(
+        ["git", "-C", path, "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    )
+    return rev.stdout.strip() if rev.returncode == 0 else path
+
+
 def _launch() -> int:
     against = _against()
     passed = without(without(ARGS, "--rounds"), "--against")
-    codes = {"this checkout": None}
-    if against is not None:
-        import subprocess
+    # this checkout: the suspjax this interpreter imports (an editable install when the
+    # benchmarks run from a copy), located without importing it
+    import importlib.util
 
-        rev = subprocess.run(
-            ["git", "-C", against, "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-        )
-        codes[f"commit {rev.stdout.strip()}" if rev.returncode == 0 else against] = against
+    here = os.path.dirname(os.path.dirname(importlib.util.find_spec("suspjax").origin))
+    codes = {f"this checkout ({_commit(here)})": here}
+    if against is not None:
+        codes[f"commit {_commit(against)}"] = against
     runs: dict[str, list[dict]] = {c: [] for c in codes}
-    for _ in range(ROUNDS):
-        for code, path in codes.items():
-            env = None if path is None else dict(os.environ, PYTHONPATH=path)
+    for i in range(ROUNDS):
+        # alternate which checkout goes first, so neither always runs on a cooler machine
+        order = list(codes.items())[:: 1 if i % 2 == 0 else -1]
+        for code, path in order:
+            env = dict(os.environ, PYTHONPATH=path)
             result = worker([sys.executable, __file__, *passed, "--worker"], env=env)
             if result is None:
                 return 1
-            if path is not None and not result["suspjax"].startswith(path + os.sep):
-                raise SystemExit(f"--against {against}: imported {result['suspjax']}")
+            if not result["suspjax"].startswith(path + os.sep):
+                raise SystemExit(f"{code}: imported {result['suspjax']}, not {path}")
             runs[code].append(result)
     rows = []
     for code, results in runs.items():
@@ -80,7 +93,7 @@ def _launch() -> int:
                 ("xla_s", "XLA s"),
                 ("total_s", "total s"),
                 ("total_range", "total s (range)"),
-                ("step_s", "step s"),
+                ("step_s", "step s (min of 10)"),
             ],
         )
     )

@@ -355,7 +355,8 @@ def test_adjoint_time_loop_equals_reverse_mode_for_every_input():
     the vehicle's parameters, through every metric (maxima and the step response's integer
     accumulators included), the cost, a returned trajectory and the final state, with a
     chunk length that leaves a remainder (293 steps: four chunks of 70 and 13 steps). The
-    skyhook controller keeps the programs small; the FLC's path is the tuning tests'."""
+    skyhook controller keeps the programs small; the FLC's path, and the wide layout's
+    (per-road parameter copies in the recompute), are the tuning tests' above."""
     vehicle = front_axle().default_params()
     road_batch = _roads(2, duration=0.293)
     n_steps = (road_batch.shape[1] - 1) // 2
