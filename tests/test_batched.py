@@ -404,6 +404,55 @@ def test_adjoint_time_loop_equals_reverse_mode_for_every_input():
     assert nonzero >= 12  # the roads, the skyhook gain, the vehicle's masses and rates
 
 
+def test_adjoint_through_blocks_and_per_road_parameters():
+    """The adjoint's custom VJP under the blocked batch (``lax.map`` over padded blocks) and
+    per-road parameter sets (``batch_params``): cotangents equal JAX's reverse mode
+    (``checkpoint="step"``) for the roads, each road's gain and the vehicle. Quarter car,
+    4 roads in blocks of 3 (one padded), 150 steps in chunks of 7 (a remainder of 3)."""
+    vehicle = quarter_car().default_params()
+    road_batch = _roads(1, duration=0.15)
+    gains = SkyhookParams(jnp.asarray([500.0, 1000.0, 1500.0, 2000.0]))
+
+    def scalar(checkpoint, r, params, veh):
+        res = fast.simulate(
+            fast.quarter_car(),
+            veh,
+            fast.skyhook(),
+            params,
+            r,
+            DT,
+            batch_params=True,
+            block_size=3,
+            chunk=7,
+            skip=0.05,
+            cost=SPEC._replace(skip=0.05),
+            checkpoint=checkpoint,
+        )
+        return sum(jnp.sum(p) for p in jax.tree_util.tree_leaves((res.metrics, res.cost)))
+
+    args = (road_batch, gains, vehicle)
+    (v_adj, g_adj), (v_step, g_step) = (
+        jax.jit(jax.value_and_grad(partial(scalar, ck), argnums=(0, 1, 2)))(*args)
+        for ck in ("adjoint", "step")
+    )
+    np.testing.assert_allclose(v_adj, v_step, rtol=1e-13)
+    pairs = zip(
+        jax.tree_util.tree_leaves_with_path(g_adj), jax.tree_util.tree_leaves(g_step), strict=True
+    )
+    for (path, a), b in pairs:
+        np.testing.assert_allclose(
+            a,
+            b,
+            rtol=1e-10,
+            atol=1e-12 * float(np.max(np.abs(b))),
+            err_msg=jax.tree_util.keystr(path),
+        )
+    # each road's own gain: the random roads move theirs, the step (at 0.2 s, after the
+    # run's end) leaves its road flat and its gain's cotangent exactly zero
+    per_road = np.abs(np.asarray(g_adj[1].sky_damping))
+    assert np.all(per_road[:3] > 0) and per_road[3] == 0.0
+
+
 def _assert_jvp_matches_central_difference(fn, h=1e-6):
     """``jax.jvp`` of ``fn`` at 1 along 1 is nonzero and equals a float64 central difference."""
     scale = jnp.asarray(1.0)
