@@ -348,6 +348,28 @@ def test_vehicle_gradient_with_chunk_checkpoints():
         np.testing.assert_allclose(got[name], want[name], rtol=1e-9, err_msg=name)
 
 
+def _adjoint_equals_step(scalar, args):
+    """``scalar(checkpoint, *args)``'s value and gradient (every argument) with
+    ``checkpoint="adjoint"`` equal to JAX's own reverse mode (``"step"``), float64; returns
+    the adjoint's gradient and how many of its leaves are nonzero."""
+    (v_adj, g_adj), (v_step, g_step) = (
+        jax.jit(jax.value_and_grad(partial(scalar, ck), argnums=tuple(range(len(args)))))(*args)
+        for ck in ("adjoint", "step")
+    )
+    np.testing.assert_allclose(v_adj, v_step, rtol=1e-13)
+    pairs = zip(
+        jax.tree_util.tree_leaves_with_path(g_adj), jax.tree_util.tree_leaves(g_step), strict=True
+    )
+    nonzero = 0
+    for (path, a), b in pairs:
+        scale = float(np.max(np.abs(b)))
+        nonzero += scale > 0
+        np.testing.assert_allclose(
+            a, b, rtol=1e-10, atol=1e-12 * scale, err_msg=jax.tree_util.keystr(path)
+        )
+    return g_adj, nonzero
+
+
 def test_adjoint_time_loop_equals_reverse_mode_for_every_input():
     """``checkpoint="adjoint"`` is one custom VJP over the whole time loop with a hand-built
     reverse loop (suspjax.fast.adjoint, attempt 74). Its cotangents equal JAX's own reverse
@@ -384,23 +406,9 @@ def test_adjoint_time_loop_equals_reverse_mode_for_every_input():
             + jnp.sum(res.final_state)
         )
 
-    args = (road_batch, SkyhookParams(jnp.asarray(2500.0)), vehicle)
-    grads = {
-        ck: jax.jit(jax.value_and_grad(partial(scalar, ck), argnums=(0, 1, 2)))(*args)
-        for ck in ("adjoint", "step")
-    }
-    (v_adj, g_adj), (v_step, g_step) = grads["adjoint"], grads["step"]
-    np.testing.assert_allclose(v_adj, v_step, rtol=1e-13)
-    pairs = zip(
-        jax.tree_util.tree_leaves_with_path(g_adj), jax.tree_util.tree_leaves(g_step), strict=True
+    _, nonzero = _adjoint_equals_step(
+        scalar, (road_batch, SkyhookParams(jnp.asarray(2500.0)), vehicle)
     )
-    nonzero = 0
-    for (path, a), b in pairs:
-        scale = float(np.max(np.abs(b)))
-        nonzero += scale > 0
-        np.testing.assert_allclose(
-            a, b, rtol=1e-10, atol=1e-12 * scale, err_msg=jax.tree_util.keystr(path)
-        )
     assert nonzero >= 12  # the roads, the skyhook gain, the vehicle's masses and rates
 
 
@@ -430,23 +438,7 @@ def test_adjoint_through_blocks_and_per_road_parameters():
         )
         return sum(jnp.sum(p) for p in jax.tree_util.tree_leaves((res.metrics, res.cost)))
 
-    args = (road_batch, gains, vehicle)
-    (v_adj, g_adj), (v_step, g_step) = (
-        jax.jit(jax.value_and_grad(partial(scalar, ck), argnums=(0, 1, 2)))(*args)
-        for ck in ("adjoint", "step")
-    )
-    np.testing.assert_allclose(v_adj, v_step, rtol=1e-13)
-    pairs = zip(
-        jax.tree_util.tree_leaves_with_path(g_adj), jax.tree_util.tree_leaves(g_step), strict=True
-    )
-    for (path, a), b in pairs:
-        np.testing.assert_allclose(
-            a,
-            b,
-            rtol=1e-10,
-            atol=1e-12 * float(np.max(np.abs(b))),
-            err_msg=jax.tree_util.keystr(path),
-        )
+    g_adj, _ = _adjoint_equals_step(scalar, (road_batch, gains, vehicle))
     # each road's own gain: the random roads move theirs, the step (at 0.2 s, after the
     # run's end) leaves its road flat and its gain's cotangent exactly zero
     per_road = np.abs(np.asarray(g_adj[1].sky_damping))
