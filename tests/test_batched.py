@@ -416,9 +416,11 @@ def test_adjoint_through_blocks_and_per_road_parameters():
     """The adjoint's custom VJP under the blocked batch (``lax.map`` over padded blocks) and
     per-road parameter sets (``batch_params``): cotangents equal JAX's reverse mode
     (``checkpoint="step"``) for the roads, each road's gain and the vehicle. Quarter car,
-    4 roads in blocks of 3 (one padded), 150 steps in chunks of 7 (a remainder of 3)."""
+    4 roads in blocks of 3 (the second padded), 151 steps in chunks of 7 (a remainder of 4)."""
     vehicle = quarter_car().default_params()
-    road_batch = _roads(1, duration=0.15)
+    road_batch = _roads(1, duration=0.151)
+    n_steps = (road_batch.shape[1] - 1) // 2
+    assert n_steps % fast.pick_chunk(n_steps, 7) == 4
     gains = SkyhookParams(jnp.asarray([500.0, 1000.0, 1500.0, 2000.0]))
 
     def scalar(checkpoint, r, params, veh):
