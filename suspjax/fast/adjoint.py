@@ -180,6 +180,49 @@ def _loop(fn, consts, plan, roads, carry, save):
     return carry, (ys, ys_rest), (buf, combined, combined_rest)
 
 
+#: At most this many per-road parameter cotangents share one stacked accumulator in the
+#: backward loop (attempt 81): XLA:CPU fuses the stack with its producers up to 8 of them
+#: (1 024 roads: backward body 319 -> 301-304 kernels for runs of 3-8), not at 11 or more
+#: (321 kernels, a separate concatenate). 5: one input's centres, or its widths.
+STACKED_COTANGENTS = 5
+
+
+def _stacking_runs(leaves, batch):
+    """Indices of ``leaves`` in runs: consecutive per-road leaves (shape ``(batch,)``, one
+    dtype), at most :data:`STACKED_COTANGENTS` per run, each other leaf a run of its own."""
+    runs = []
+    for i, x in enumerate(leaves):
+        per_road = jnp.shape(x) == (batch,)
+        if runs and per_road:
+            last = leaves[runs[-1][0]]
+            if (
+                jnp.shape(last) == (batch,)
+                and jnp.result_type(last) == jnp.result_type(x)
+                and len(runs[-1]) < STACKED_COTANGENTS
+            ):
+                runs[-1].append(i)
+                continue
+        runs.append([i])
+    return runs
+
+
+def _add_stacked(acc, leaves, runs):
+    """The accumulators plus one step's cotangents: a run's as one stacked ``(n, batch)``
+    array, so that one kernel per run adds them (docs/PERFORMANCE.md, attempt 81)."""
+    return [
+        a + (jnp.stack([leaves[i] for i in run]) if len(run) > 1 else leaves[run[0]])
+        for a, run in zip(acc, runs, strict=True)
+    ]
+
+
+def _unstack(acc, runs):
+    out = [None] * sum(len(run) for run in runs)
+    for a, run in zip(acc, runs, strict=True):
+        for pos, i in enumerate(run):
+            out[i] = a[pos] if len(run) > 1 else a
+    return out
+
+
 @partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2))
 def time_loop(fn, fn_bwd, plan, consts, consts_bwd, carry, roads):
     """The time loop: ``(final carry, (ys of the chunks (n_chunks, k_len, ...), ys of the
@@ -221,7 +264,7 @@ def _time_loop_bwd(fn, fn_bwd, plan, residuals, ct):
             )
             like, extra_k = _unsave(saved, carry0, plan.unsaved)
             ct_prev, ct_x, ct_p = step_vjp(like, xs_k, extra_k, (_full(ct_c, carry0), ct_y))
-            ct_kk = [a + b for a, b in zip(ct_kk, _floats(ct_p), strict=True)]
+            ct_kk = _add_stacked(ct_kk, _floats(ct_p), runs)
             return (_floats(ct_prev), ct_kk), _floats(ct_x[:3])
 
         (ct_c, ct_k), ct_xs = jax.lax.scan(
@@ -238,7 +281,13 @@ def _time_loop_bwd(fn, fn_bwd, plan, residuals, ct):
         return _floats(ct_first), ct_k, ct_xs
 
     ct_carry = _floats(ct_final)
-    ct_k = [jnp.zeros_like(x) for x in _floats(consts_bwd)]
+    leaves = _floats(consts_bwd)
+    runs = _stacking_runs(leaves, plan.batch)
+    ct_k = [
+        jnp.zeros(((len(run),) if len(run) > 1 else ()) + jnp.shape(x), jnp.result_type(x))
+        for run in runs
+        for x in [leaves[run[0]]]
+    ]
     ct_r_rest = None
     if plan.rest:
         start = plan.n_chunks * plan.k_len
@@ -267,6 +316,7 @@ def _time_loop_bwd(fn, fn_bwd, plan, residuals, ct):
         if plan.rest:
             ct_j = jnp.concatenate([ct_j, ct_r_rest[j]])
         ct_roads = ct_roads.at[:, j : j + 2 * n_steps : 2, :].add(jnp.moveaxis(ct_j, -1, 0))
+    ct_k = _unstack(ct_k, runs)
     return (
         jax.tree_util.tree_map(_zero_ct, consts),
         _full(ct_k, consts_bwd),
