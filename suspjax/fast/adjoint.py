@@ -206,13 +206,11 @@ def _stacking_runs(leaves, batch):
     return runs
 
 
-def _add_stacked(acc, leaves, runs):
-    """The accumulators plus one step's cotangents: a run's as one stacked ``(n, batch)``
-    array, so that one kernel per run adds them (docs/PERFORMANCE.md, attempt 81)."""
-    return [
-        a + (jnp.stack([leaves[i] for i in run]) if len(run) > 1 else leaves[run[0]])
-        for a, run in zip(acc, runs, strict=True)
-    ]
+def _stacked(leaves, runs):
+    """One value per run: the run's leaves as one stacked ``(n, batch)`` array, so that one
+    kernel per run adds a step's cotangents to its accumulator (docs/PERFORMANCE.md,
+    attempt 81); a run of one leaf, the leaf."""
+    return [jnp.stack([leaves[i] for i in run]) if len(run) > 1 else leaves[run[0]] for run in runs]
 
 
 def _unstack(acc, runs):
@@ -264,7 +262,7 @@ def _time_loop_bwd(fn, fn_bwd, plan, residuals, ct):
             )
             like, extra_k = _unsave(saved, carry0, plan.unsaved)
             ct_prev, ct_x, ct_p = step_vjp(like, xs_k, extra_k, (_full(ct_c, carry0), ct_y))
-            ct_kk = _add_stacked(ct_kk, _floats(ct_p), runs)
+            ct_kk = [a + b for a, b in zip(ct_kk, _stacked(_floats(ct_p), runs), strict=True)]
             return (_floats(ct_prev), ct_kk), _floats(ct_x[:3])
 
         (ct_c, ct_k), ct_xs = jax.lax.scan(
@@ -281,13 +279,8 @@ def _time_loop_bwd(fn, fn_bwd, plan, residuals, ct):
         return _floats(ct_first), ct_k, ct_xs
 
     ct_carry = _floats(ct_final)
-    leaves = _floats(consts_bwd)
-    runs = _stacking_runs(leaves, plan.batch)
-    ct_k = [
-        jnp.zeros(((len(run),) if len(run) > 1 else ()) + jnp.shape(x), jnp.result_type(x))
-        for run in runs
-        for x in [leaves[run[0]]]
-    ]
+    runs = _stacking_runs(_floats(consts_bwd), plan.batch)
+    ct_k = [jnp.zeros_like(x) for x in _stacked(_floats(consts_bwd), runs)]
     ct_r_rest = None
     if plan.rest:
         start = plan.n_chunks * plan.k_len
