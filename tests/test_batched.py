@@ -315,9 +315,12 @@ def test_hand_written_fuzzy_backward_equals_autodiff():
     check(lambda p: p)  # the plain params: split into scalars inside centre_average
     # the packed parameters' 2-D backward (attempt 37), cotangents mapped back through packing
     check(pack_fuzzy)
-    # the wide recompute's layout (attempt 77): per-road copies, the rule table kept shared
-    # (its cotangent one matrix product over the roads), mapped back through the copies
-    assert np.ndim(split_fuzzy_roads(params, 9).rules) == 2
+    # the wide recompute's layout (attempts 77, 82): the rule table, centres, widths and
+    # scalings read shared (the table's cotangent one matrix product over the roads), the
+    # others' cotangents sent per road to per-road sinks and mapped back through the copies
+    wide = split_fuzzy_roads(params, 9)
+    assert np.ndim(wide.rules) == 2 and np.ndim(wide.centres[0][0]) == 0
+    assert np.shape(wide.sinks[0][0][0]) == (9,)
     check(lambda p: split_fuzzy_roads(p, 9))
 
 

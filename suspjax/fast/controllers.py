@@ -170,6 +170,11 @@ def _fit(ct, primal):
 def _two_input_forward(cs, ws, rules, scales, xs, dtype):
     """Forward of the 2-input centre-average, with what the hand-written backward needs."""
     big = float(np.finfo(dtype).max ** 0.2)
+    # A runtime 1 (as in _ca2_bwd): the clipped input and the log-shift fenced, computed
+    # once per input. With shared parameters (split_fuzzy_roads' sinks) XLA otherwise
+    # recomputes all five distances inside every membership's kernel (attempt 82).
+    first = jnp.ravel(xs[0])[0]
+    one = 1.0 + 0.0 * jnp.where(jnp.isfinite(first), first, 0.0)
     per_input = []
     for i in range(2):
         c, w = cs[i], ws[i]
@@ -177,10 +182,10 @@ def _two_input_forward(cs, ws, rules, scales, xs, dtype):
         inv = [1.0 / jnp.maximum(jnp.abs(w[j]), 1.0 / big) for j in range(n)]
         lo, hi = _reduce(jnp.minimum, list(c)), _reduce(jnp.maximum, list(c))
         raw = xs[i] * scales[i]
-        xt = jnp.clip(raw, lo, hi)
+        xt = jnp.clip(raw, lo, hi) / one
         d = [(xt - c[j]) * inv[j] for j in range(n)]
         logs = [-0.5 * v * v for v in d]
-        shift = _reduce(jnp.maximum, logs)
+        shift = _reduce(jnp.maximum, logs) / one
         e = [jnp.exp(v - shift) for v in logs]
         norm = 1.0 / _reduce(jnp.add, e)
         per_input.append(
@@ -218,6 +223,10 @@ def _ca2_fwd(cs, ws, rules, scales, xs):
 
 
 def _ca2_bwd(res, ct):
+    return _ca2_bwd_fit(res, ct, _fit)
+
+
+def _ca2_bwd_fit(res, ct, fit):
     cs, ws, rules, scales, xs, per_input, t1, y = res
     dtype = jnp.result_type(*xs)
     big = float(np.finfo(dtype).max ** 0.2)
@@ -235,7 +244,7 @@ def _ca2_bwd(res, ct):
     t2 = [_reduce(jnp.add, [rules[j][k] * p1[j] for j in range(n1)]) for k in range(n2)]
     if isinstance(rules, tuple):
         ct_rules = tuple(
-            tuple(_fit(ct * p1[j] * p2[k], rules[j][k]) for k in range(n2)) for j in range(n1)
+            tuple(fit(ct * p1[j] * p2[k], rules[j][k]) for k in range(n2)) for j in range(n1)
         )
     else:  # a shared (n_1, n_2) table: Σ_roads ct p_1j p_2k as one product (attempt 77)
         ct_rules = jnp.stack([ct * p1[j] for j in range(n1)]) @ jnp.stack(p2).T
@@ -256,7 +265,7 @@ def _ca2_bwd(res, ct):
         for j in range(n):
             active = jnp.abs(w[j]) > 1.0 / big
             # inv = 1/|σ|: ∂y/∂σ = g d² inv sign(σ)
-            ct_w.append(_fit(jnp.where(active, gd[j] * d[j] * inv[j] * jnp.sign(w[j]), 0.0), w[j]))
+            ct_w.append(fit(jnp.where(active, gd[j] * d[j] * inv[j] * jnp.sign(w[j]), 0.0), w[j]))
         raw, lo, hi = info["raw"], info["lo"], info["hi"]
         inside = (raw > lo) & (raw < hi)
         ct_raw = jnp.where(inside, ct_xt, 0.0)
@@ -266,14 +275,53 @@ def _ca2_bwd(res, ct):
             ct_c[j] + jnp.where(c[j] == lo, ct_lo, 0.0) + jnp.where(c[j] == hi, ct_hi, 0.0)
             for j in range(n)
         ]
-        ct_cs.append(tuple(_fit(ct_c[j], c[j]) for j in range(n)))
+        ct_cs.append(tuple(fit(ct_c[j], c[j]) for j in range(n)))
         ct_ws.append(tuple(ct_w))
-        ct_scales.append(_fit(ct_raw * xs[i], scales[i]))
+        ct_scales.append(fit(ct_raw * xs[i], scales[i]))
         ct_xs.append(ct_raw * scales[i])
     return tuple(ct_cs), tuple(ct_ws), ct_rules, tuple(ct_scales), tuple(ct_xs)
 
 
 _centre_average_2.defvjp(_ca2_fwd, _ca2_bwd)
+
+
+def _keep(ct, primal):
+    """A per-road cotangent kept per road (for :func:`_centre_average_sunk`'s sinks)."""
+    del primal
+    return ct
+
+
+@jax.custom_vjp
+def _centre_average_sunk(cs, ws, rules, scales, xs, sinks):
+    """:func:`_centre_average_2` reading shared (scalar) ``cs``, ``ws``, ``scales``, whose
+    cotangents go per road to ``sinks`` (``(centres, widths, scales)`` as per-road arrays,
+    their values unread; the shared entries get zero cotangents): the wide backward's
+    recompute reads the parameters as the forward does (a scalar broadcast inside each
+    kernel, not a ``(B,)`` array per parameter and kernel) and still accumulates their
+    cotangents per road (docs/PERFORMANCE.md, attempt 82). The sinks' cotangents are the
+    per-road terms whose sum over the roads :func:`_centre_average_2` returns."""
+    del sinks
+    return _centre_average_2(cs, ws, rules, scales, xs)
+
+
+def _cas_fwd(cs, ws, rules, scales, xs, sinks):
+    y, res = _ca2_fwd(cs, ws, rules, scales, xs)
+    return y, (res, sinks)
+
+
+def _cas_bwd(res, ct):
+    res, sinks = res
+    ct_cs, ct_ws, ct_rules, ct_scales, ct_xs = _ca2_bwd_fit(res, ct, _keep)
+    cs, ws, _, scales = res[:4]
+    zeros = lambda tree: jax.tree_util.tree_map(jnp.zeros_like, tree)  # noqa: E731
+    ct_sinks = (ct_cs, ct_ws, ct_scales)
+    ct_sinks = jax.tree_util.tree_map(
+        lambda c, s: jnp.broadcast_to(c, jnp.shape(s)).astype(jnp.result_type(s)), ct_sinks, sinks
+    )
+    return zeros(cs), zeros(ws), ct_rules, zeros(scales), ct_xs, ct_sinks
+
+
+_centre_average_sunk.defvjp(_cas_fwd, _cas_bwd)
 
 
 def _unpack(cs, ws, rules):
@@ -355,13 +403,17 @@ class SplitFuzzy(NamedTuple):
     (tuples of scalars, or of ``(B,)`` arrays with one set per road): what the
     hand-written centre-average takes, prepared once outside the time loop. ``rules`` may
     also be the shared ``(n_1, n_2)`` array (:func:`split_fuzzy_roads`): its backward then
-    sums the rule cotangents over the roads in one matrix product."""
+    sums the rule cotangents over the roads in one matrix product. ``sinks`` (or ``None``):
+    per-road ``(centres, widths, scaling)`` shaped as the shared entries' ``(B,)`` copies,
+    whose values are not read — the centre-average reads the shared entries and sends their
+    cotangents, per road, to the sinks (:func:`split_fuzzy_roads`)."""
 
     centres: tuple
     widths: tuple
     rules: tuple
     scaling: tuple
     output_gain: Any
+    sinks: Any = None
 
 
 def split_fuzzy(params) -> SplitFuzzy:
@@ -385,10 +437,19 @@ def split_fuzzy_roads(params, batch: int) -> SplitFuzzy:
     rule cotangents become one ``(5, B) @ (B, 5)`` product per step instead of 25 per-road
     accumulators in the backward's carry (1 024 roads: 18 fewer kernels and 10 % fewer
     bytes per backward step; its time not resolvably different on the machine that
-    measured it: docs/PERFORMANCE.md, attempt 77)."""
+    measured it: docs/PERFORMANCE.md, attempt 77). With the shared table, the centres,
+    widths and scalings are read shared too, as the forward reads them, and the per-road
+    copies are only the ``sinks`` their cotangents go to (attempt 82: at 1 024 roads the
+    backward step 7 966 → 6 655 KiB and 2.86 → 2.76 M operations; the gradient ≈ 10 % faster).
+    The gain stays a per-road copy (one product per corner)."""
     split = split_fuzzy(broadcast_roads(params, batch))
     if jnp.ndim(params.rule_outputs) == 2:
-        split = split._replace(rules=jnp.asarray(params.rule_outputs))
+        shared = split_fuzzy(params)
+        split = shared._replace(
+            rules=jnp.asarray(params.rule_outputs),
+            output_gain=split.output_gain,
+            sinks=(split.centres, split.widths, split.scaling),
+        )
     return split
 
 
@@ -455,6 +516,10 @@ def centre_average(
         # recomputed shared terms into every consumer, 20x the forward's arithmetic).
         split = params if isinstance(params, SplitFuzzy) else split_fuzzy(params)
         xs = tuple(jnp.asarray(x, dtype) for x in inputs)
+        if split.sinks is not None:
+            return _centre_average_sunk(
+                split.centres, split.widths, split.rules, split.scaling, xs, split.sinks
+            )
         return _centre_average_2(split.centres, split.widths, split.rules, split.scaling, xs)
     scaling = params.input_scaling
     mems, sums = [], []

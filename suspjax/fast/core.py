@@ -485,7 +485,9 @@ def _simulate_block(
     # reducing one per shared parameter and step (XLA:CPU splits each into a reduce-window
     # and a reduce: two launches; attempt 61). The forward reads the shared values. What
     # a controller keeps shared there is its choice (FastController.prepared_roads: the
-    # fuzzy rule table, whose cotangent is one matrix product per step; attempt 77).
+    # fuzzy rule table, whose cotangent is one matrix product per step; attempt 77; and
+    # its centres, widths and scalings, read shared with their cotangents sent per road to
+    # per-road sinks, attempt 82).
     per_road = not small and checkpoint == "adjoint" and not batch_params
     params_roads = None
     if per_road:
@@ -778,7 +780,9 @@ def simulate(
             ``"chunk"`` carry the Wk filters' state as separate rows, and ``"adjoint"``'s
             recompute reads per-road copies of the controller's parameters, so their
             cotangents are reduced once, not per step (attempts 60-61; the fuzzy rule
-            table stays shared, its cotangent one matrix product per step: attempt 77).
+            table stays shared, its cotangent one matrix product per step: attempt 77;
+            the FLC reads its centres, widths and scalings shared and sends their
+            cotangents to per-road sinks: attempt 82).
         unroll: inner-scan unroll factor.
         fence: compute each shared intermediate of the step once (see below).
         stack_corners: filter the corners' accelerations (ISO 2631 Wk) as one
