@@ -167,14 +167,18 @@ def _fit(ct, primal):
     return jnp.sum(ct) if jnp.ndim(primal) < jnp.ndim(ct) else ct
 
 
-def _two_input_forward(cs, ws, rules, scales, xs, dtype):
-    """Forward of the 2-input centre-average, with what the hand-written backward needs."""
+def _two_input_forward(cs, ws, rules, scales, xs, dtype, fence_inputs=False):
+    """Forward of the 2-input centre-average, with what the hand-written backward needs.
+
+    ``fence_inputs``: compute the clipped input and the log-shift of each input once (a
+    division by a runtime 1, as in :func:`_ca2_bwd_fit`). With shared parameters
+    (:func:`_centre_average_sunk`) XLA otherwise recomputes all five distances inside every
+    membership's kernel (docs/PERFORMANCE.md, attempt 82)."""
     big = float(np.finfo(dtype).max ** 0.2)
-    # A runtime 1 (as in _ca2_bwd): the clipped input and the log-shift fenced, computed
-    # once per input. With shared parameters (split_fuzzy_roads' sinks) XLA otherwise
-    # recomputes all five distances inside every membership's kernel (attempt 82).
-    first = jnp.ravel(xs[0])[0]
-    one = 1.0 + 0.0 * jnp.where(jnp.isfinite(first), first, 0.0)
+    one = 1.0
+    if fence_inputs:
+        first = jnp.ravel(xs[0])[0]
+        one = 1.0 + 0.0 * jnp.where(jnp.isfinite(first), first, 0.0)
     per_input = []
     for i in range(2):
         c, w = cs[i], ws[i]
@@ -182,10 +186,12 @@ def _two_input_forward(cs, ws, rules, scales, xs, dtype):
         inv = [1.0 / jnp.maximum(jnp.abs(w[j]), 1.0 / big) for j in range(n)]
         lo, hi = _reduce(jnp.minimum, list(c)), _reduce(jnp.maximum, list(c))
         raw = xs[i] * scales[i]
-        xt = jnp.clip(raw, lo, hi) / one
+        xt = jnp.clip(raw, lo, hi)
+        xt = xt / one if fence_inputs else xt
         d = [(xt - c[j]) * inv[j] for j in range(n)]
         logs = [-0.5 * v * v for v in d]
-        shift = _reduce(jnp.maximum, logs) / one
+        shift = _reduce(jnp.maximum, logs)
+        shift = shift / one if fence_inputs else shift
         e = [jnp.exp(v - shift) for v in logs]
         norm = 1.0 / _reduce(jnp.add, e)
         per_input.append(
@@ -216,9 +222,9 @@ def _centre_average_2(cs, ws, rules, scales, xs):
     return numerator / (sums[0] * sums[1])
 
 
-def _ca2_fwd(cs, ws, rules, scales, xs):
+def _ca2_fwd(cs, ws, rules, scales, xs, fence_inputs=False):
     dtype = jnp.result_type(*xs)
-    y, (per_input, t1) = _two_input_forward(cs, ws, rules, scales, xs, dtype)
+    y, (per_input, t1) = _two_input_forward(cs, ws, rules, scales, xs, dtype, fence_inputs)
     return y, (cs, ws, rules, scales, xs, per_input, t1, y)
 
 
@@ -305,7 +311,7 @@ def _centre_average_sunk(cs, ws, rules, scales, xs, sinks):
 
 
 def _cas_fwd(cs, ws, rules, scales, xs, sinks):
-    y, res = _ca2_fwd(cs, ws, rules, scales, xs)
+    y, res = _ca2_fwd(cs, ws, rules, scales, xs, fence_inputs=True)
     return y, (res, sinks)
 
 
@@ -314,10 +320,17 @@ def _cas_bwd(res, ct):
     ct_cs, ct_ws, ct_rules, ct_scales, ct_xs = _ca2_bwd_fit(res, ct, _keep)
     cs, ws, _, scales = res[:4]
     zeros = lambda tree: jax.tree_util.tree_map(jnp.zeros_like, tree)  # noqa: E731
-    ct_sinks = (ct_cs, ct_ws, ct_scales)
-    ct_sinks = jax.tree_util.tree_map(
-        lambda c, s: jnp.broadcast_to(c, jnp.shape(s)).astype(jnp.result_type(s)), ct_sinks, sinks
-    )
+
+    def to_sink(ct_value, sink):
+        # a per-road cotangent, shaped as its sink (a broadcast would multiply a shared one)
+        if jnp.shape(ct_value) != jnp.shape(sink):
+            raise ValueError(
+                f"a fuzzy parameter's cotangent has shape {jnp.shape(ct_value)}, its per-road "
+                f"sink {jnp.shape(sink)}: the sinks must be shaped as the inputs"
+            )
+        return ct_value.astype(jnp.result_type(sink))
+
+    ct_sinks = jax.tree_util.tree_map(to_sink, (ct_cs, ct_ws, ct_scales), sinks)
     return zeros(cs), zeros(ws), ct_rules, zeros(scales), ct_xs, ct_sinks
 
 
@@ -431,17 +444,19 @@ def split_fuzzy(params) -> SplitFuzzy:
 
 
 def split_fuzzy_roads(params, batch: int) -> SplitFuzzy:
-    """:class:`SplitFuzzy` of shared two-input params as per-road copies of ``batch`` roads
-    (:meth:`FastController.prepared_roads`), except the rule table, kept shared: where the
-    per-road copies save the centres' and widths' per-step reductions (attempt 61), the 25
-    rule cotangents become one ``(5, B) @ (B, 5)`` product per step instead of 25 per-road
-    accumulators in the backward's carry (1 024 roads: 18 fewer kernels and 10 % fewer
-    bytes per backward step; its time not resolvably different on the machine that
-    measured it: docs/PERFORMANCE.md, attempt 77). With the shared table, the centres,
-    widths and scalings are read shared too, as the forward reads them, and the per-road
-    copies are only the ``sinks`` their cotangents go to (attempt 82: at 1 024 roads the
-    backward step 7 966 → 6 655 KiB and 2.86 → 2.76 M operations; the gradient ≈ 10 % faster).
-    The gain stays a per-road copy (one product per corner)."""
+    """:class:`SplitFuzzy` of two-input params as the wide backward's recompute reads them
+    (:meth:`FastController.prepared_roads`, ``batch`` roads).
+
+    With a shared ``(n_1, n_2)`` rule table: the table, the centres, widths and scalings
+    are read shared, as the forward reads them; the centres', widths' and scalings'
+    cotangents go per road to ``sinks`` (per-road copies whose values are not read), and
+    the gain is a per-road copy (one product per corner). The per-road cotangents add up in
+    the backward's carry and are reduced once, not per step (attempt 61); the table's is one
+    ``(5, B) @ (B, 5)`` product per step instead of 25 per-road accumulators (attempt 77:
+    18 fewer kernels, 10 % fewer bytes per backward step at 1 024 roads); reading the
+    others shared took the backward step from 7 966 to 6 655 KiB and 2.86 to 2.76 M
+    operations, the gradient ≈ 10 % faster (attempt 82; docs/PERFORMANCE.md). Otherwise
+    (a table per road): every entry as per-road copies."""
     split = split_fuzzy(broadcast_roads(params, batch))
     if jnp.ndim(params.rule_outputs) == 2:
         shared = split_fuzzy(params)
