@@ -1,0 +1,158 @@
+"""The tuning loss's forward and gradient on two checkouts of suspjax, in one process.
+
+``benchmarks/gradient_scaling.py --against`` alternates fresh processes, which needs many
+rounds on a machine whose timings swing by up to 30 % between processes of one program
+(docs/PERFORMANCE.md, run 16). This script imports this checkout's ``suspjax`` and another
+checkout's, copied into a temporary folder as the package ``suspjax_against`` (its imports
+renamed), compiles each one's forward and value-and-gradient of ``gradient.py``'s tuning
+loss (the thesis FLC on the front axle, every group free) on the same roads, and alternates
+their calls in one process, so what a process's placement and the machine's state do to
+both cancels. It prints each program's minimum over ``--calls`` calls (process CPU time),
+the gradient over its own forward, the gradient of this checkout over the other's, and the
+loss and gradient sums (equal where the change is exact).
+
+    python benchmarks/gradient_inprocess.py --against DIR [--roads 1024] [--duration 1]
+           [--calls 11] [--cpu-threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _common import setup  # noqa: I001
+
+OPTS = setup(sys.argv[1:])
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+from _common import (  # noqa: E402
+    against_option,
+    block,
+    commit_of,
+    machine,
+    table,
+    threads_suffix,
+    write_json,
+)
+from gradient import DT, roads  # noqa: E402
+
+RENAMED = "suspjax_against"
+
+
+def renamed_copy(checkout: str, folder: str) -> str:
+    """``checkout``'s ``suspjax`` copied into ``folder`` as :data:`RENAMED`."""
+    target = Path(folder) / RENAMED
+    shutil.copytree(
+        Path(checkout) / "suspjax", target, ignore=shutil.ignore_patterns("__pycache__")
+    )
+    for path in target.rglob("*.py"):
+        path.write_text(re.sub(r"\bsuspjax\b", RENAMED, path.read_text()))
+    return RENAMED
+
+
+def programs(package: str, batch):
+    """The compiled forward and value-and-gradient of ``package``'s tuning loss (the one
+    ``gradient.py`` and ``gradient_scaling.py`` time), and its raw parameters."""
+    pkg = importlib.import_module(package)
+    fast = importlib.import_module(f"{package}.fast")
+    fuzzy = importlib.import_module(f"{package}.controllers.fuzzy")
+    cost = importlib.import_module(f"{package}.cost")
+    par = importlib.import_module(f"{package}.parameterise")
+    tunable = par.fuzzy_tunable(fuzzy.thesis_params(dtype=jnp.float32), par.FAMILY_GROUPS["fuzzy"])
+    spec = cost.CostSpec(
+        cost.CostWeights(),
+        cost.CostReferences(0.35, 0.035, 0.006),
+        travel_limit=0.1,
+        force_limit=3000.0,
+        skip=0.5,
+    )
+    vehicle = pkg.front_axle().default_params()
+    loss = fast.make_loss(fast.front_axle(), fast.fuzzy_controller(), tunable, vehicle, DT, spec)
+    raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), tunable.raw)
+    forward = jax.jit(lambda p, r: loss(p, r)[0]).lower(raw, batch).compile()
+    gradient = jax.jit(jax.value_and_grad(lambda p, r: loss(p, r)[0])).lower(raw, batch).compile()
+    return forward, gradient, raw
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--against", required=True, help="another suspjax checkout")
+    parser.add_argument("--roads", type=int, default=1024)
+    parser.add_argument("--duration", type=float, default=1.0)
+    parser.add_argument("--calls", type=int, default=11)
+    parser.add_argument("--cpu-threads", default=None)
+    parser.add_argument("--flag", action="store_true")
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    against = against_option(sys.argv)
+    if args.roads < 1 or args.duration <= 0 or args.calls < 1:
+        raise SystemExit("--roads and --calls: whole numbers >= 1; --duration: seconds > 0")
+    batch = roads(args.roads, args.duration)
+    folder = tempfile.mkdtemp(prefix="suspjax_against_")
+    try:
+        sys.path.insert(0, folder)
+        other = f"commit {commit_of(against)}"
+        labels = {"this checkout": "suspjax", other: renamed_copy(against, folder)}
+        compiled = {label: programs(package, batch) for label, package in labels.items()}
+        best = {label: [float("inf"), float("inf")] for label in compiled}
+        outputs = {}
+        for forward, gradient, raw in compiled.values():
+            block(forward(raw, batch))
+            block(gradient(raw, batch))
+        for _ in range(args.calls):
+            for label, (forward, gradient, raw) in compiled.items():
+                for i, fn in enumerate((forward, gradient)):
+                    t0 = time.process_time()
+                    out = block(fn(raw, batch))
+                    best[label][i] = min(best[label][i], time.process_time() - t0)
+                outputs[label] = out
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    rows = []
+    for label in compiled:
+        value, grad = outputs[label]
+        grad_sum = sum(float(jnp.sum(jnp.abs(g))) for g in jax.tree.leaves(grad))
+        rows.append(
+            {
+                "suspjax": label,
+                "B": args.roads,
+                "duration_s": args.duration,
+                "forward_cpu_s": best[label][0],
+                "gradient_cpu_s": best[label][1],
+                "ratio": best[label][1] / best[label][0],
+                "gradient_over_against": best[label][1] / best[other][1],
+                "loss": f"{float(value):.7g}",
+                "gradient_abs_sum": f"{grad_sum:.7g}",
+            }
+        )
+    print(
+        table(
+            rows,
+            [
+                ("suspjax", "suspjax"),
+                ("B", "B"),
+                ("duration_s", "road s"),
+                ("forward_cpu_s", "forward s"),
+                ("gradient_cpu_s", "gradient s"),
+                ("ratio", "grad / forward"),
+                ("gradient_over_against", "gradient / other's"),
+                ("loss", "loss"),
+                ("gradient_abs_sum", "Σ|gradient|"),
+            ],
+        )
+    )
+    write_json(
+        "gradient_inprocess" + threads_suffix(),
+        {"machine": machine(), "calls": args.calls, "against": against, "rows": rows},
+    )
+
+
+if __name__ == "__main__":
+    main()
