@@ -12,7 +12,7 @@ the gradient over its own forward, the gradient of this checkout over the other'
 loss and gradient sums (equal where the change is exact).
 
     python benchmarks/gradient_inprocess.py --against DIR [--roads 1024] [--duration 1]
-           [--calls 11] [--cpu-threads N]
+           [--calls 11] [--cpu-threads N] [--flag]
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from _common import (  # noqa: E402
     threads_suffix,
     write_json,
 )
-from gradient import DT, roads  # noqa: E402
+from gradient import DT, SPEC, roads  # noqa: E402
 
 RENAMED = "suspjax_against"
 
@@ -66,12 +66,9 @@ def programs(package: str, batch):
     cost = importlib.import_module(f"{package}.cost")
     par = importlib.import_module(f"{package}.parameterise")
     tunable = par.fuzzy_tunable(fuzzy.thesis_params(dtype=jnp.float32), par.FAMILY_GROUPS["fuzzy"])
+    # gradient.py's SPEC in the package's own classes
     spec = cost.CostSpec(
-        cost.CostWeights(),
-        cost.CostReferences(0.35, 0.035, 0.006),
-        travel_limit=0.1,
-        force_limit=3000.0,
-        skip=0.5,
+        cost.CostWeights(*SPEC.weights), cost.CostReferences(*SPEC.references), *SPEC[2:]
     )
     vehicle = pkg.front_axle().default_params()
     loss = fast.make_loss(fast.front_axle(), fast.fuzzy_controller(), tunable, vehicle, DT, spec)
@@ -88,8 +85,7 @@ def main():
     parser.add_argument("--duration", type=float, default=1.0)
     parser.add_argument("--calls", type=int, default=11)
     parser.add_argument("--cpu-threads", default=None)
-    parser.add_argument("--flag", action="store_true")
-    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--flag", action="store_true", help="as the other benchmarks")
     args = parser.parse_args()
     against = against_option(sys.argv)
     if args.roads < 1 or args.duration <= 0 or args.calls < 1:

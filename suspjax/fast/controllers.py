@@ -162,6 +162,16 @@ def _shifted_memberships(x, centres, widths, n, saturate, dtype):
     return e, _reduce(jnp.add, e)
 
 
+def runtime_one(x):
+    """A runtime 1 from ``x``'s first element (a scalar XLA cannot fold): dividing a value
+    by it is an identity that XLA treats as expensive, so it materialises the value once
+    instead of recomputing it in every consumer (a "fence", :func:`suspjax.fast.simulate`).
+    One scalar, not one per road: a per-road one was recomputed inside every fenced kernel
+    (1 024 roads: 3.5 % of the gradient's operations, docs/PERFORMANCE.md, attempt 67)."""
+    first = jnp.ravel(x)[0]
+    return 1.0 + 0.0 * jnp.where(jnp.isfinite(first), first, 0.0)
+
+
 def _fit(ct, primal):
     """Sum a per-road cotangent down to a shared (scalar) primal's shape."""
     return jnp.sum(ct) if jnp.ndim(primal) < jnp.ndim(ct) else ct
@@ -171,14 +181,11 @@ def _two_input_forward(cs, ws, rules, scales, xs, dtype, fence_inputs=False):
     """Forward of the 2-input centre-average, with what the hand-written backward needs.
 
     ``fence_inputs``: compute the clipped input and the log-shift of each input once (a
-    division by a runtime 1, as in :func:`_ca2_bwd_fit`). With shared parameters
+    division by :func:`runtime_one`, as in :func:`_ca2_bwd_fit`). With shared parameters
     (:func:`_centre_average_sunk`) XLA otherwise recomputes all five distances inside every
     membership's kernel (docs/PERFORMANCE.md, attempt 82)."""
     big = float(np.finfo(dtype).max ** 0.2)
-    one = 1.0
-    if fence_inputs:
-        first = jnp.ravel(xs[0])[0]
-        one = 1.0 + 0.0 * jnp.where(jnp.isfinite(first), first, 0.0)
+    one = runtime_one(xs[0]) if fence_inputs else 1.0
     per_input = []
     for i in range(2):
         c, w = cs[i], ws[i]
@@ -238,10 +245,7 @@ def _ca2_bwd_fit(res, ct, fit):
     big = float(np.finfo(dtype).max ** 0.2)
     p1, p2 = per_input[0]["p"], per_input[1]["p"]
     n1, n2 = len(p1), len(p2)
-    # A runtime 1 (see core.simulate), a scalar: one per road (from all of ct) was recomputed
-    # inside every fenced kernel (1 024 roads: 3.5 % of the gradient's operations, attempt 67).
-    first = jnp.ravel(ct)[0]
-    one = 1.0 + 0.0 * jnp.where(jnp.isfinite(first), first, 0.0)
+    one = runtime_one(ct)
 
     def fence(values):
         return [v / one for v in values]
@@ -455,7 +459,7 @@ def split_fuzzy_roads(params, batch: int) -> SplitFuzzy:
     ``(5, B) @ (B, 5)`` product per step instead of 25 per-road accumulators (attempt 77:
     18 fewer kernels, 10 % fewer bytes per backward step at 1 024 roads); reading the
     others shared took the backward step from 7 966 to 6 655 KiB and 2.86 to 2.76 M
-    operations, the gradient ≈ 10 % faster (attempt 82; docs/PERFORMANCE.md). Otherwise
+    operations, the gradient 12–13 % faster (attempt 82; docs/PERFORMANCE.md). Otherwise
     (a table per road): every entry as per-road copies."""
     split = split_fuzzy(broadcast_roads(params, batch))
     if jnp.ndim(params.rule_outputs) == 2:

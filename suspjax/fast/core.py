@@ -36,7 +36,7 @@ import numpy as np
 
 from suspjax.cost import TERMS, CostSpec
 from suspjax.fast.adjoint import WK, LoopPlan, segments, time_loop
-from suspjax.fast.controllers import STACK_BELOW, FastController, check_stack
+from suspjax.fast.controllers import STACK_BELOW, FastController, check_stack, runtime_one
 from suspjax.fast.models import FastModel, rk4
 from suspjax.iso2631 import _normal_form
 from suspjax.metrics import METRICS, ONSET_TOLERANCE, SETTLING_BAND, _names
@@ -460,10 +460,7 @@ def _simulate_block(
     stack_wk = n_c > 1 and (stack_corners is True or (stack_corners == "auto" and small))
     use_fence = fence
     use_ct_fence = fence and grad_fence
-    # A runtime 1 (XLA cannot fold it): dividing by it is an identity in value that XLA
-    # treats as expensive, so it materialises the value once instead of recomputing it.
-    first = roads[0, 0, 0]
-    one = 1.0 + 0.0 * jnp.where(jnp.isfinite(first), first, 0.0)
+    one = runtime_one(roads)  # dividing by it: a fence (compute a value once)
 
     def fence_fn(values):
         return tuple(v / one for v in values)
