@@ -4,7 +4,8 @@ Import this module *before* JAX: :func:`setup` sets ``XLA_FLAGS`` for this proce
 with ``--flag``, the internal ``--xla_cpu_use_fusion_emitters=false`` (not used by default:
 docs/PERFORMANCE.md measures that it no longer helps the batched core), and with
 ``devices`` the number of host CPU devices; ``--cpu-threads N`` sizes XLA's CPU thread pool
-(:func:`suspjax.runtime.limit_cpu_threads`; default: every CPU).
+(:func:`suspjax.runtime.limit_cpu_threads`; default: every CPU); ``--retain-memory`` sets
+glibc to keep freed memory (:func:`suspjax.runtime.retain_freed_memory`).
 """
 
 from __future__ import annotations
@@ -96,8 +97,8 @@ def worker(cmd: list[str], env: dict | None = None) -> dict | None:
 
 
 def setup(argv=None, *, devices: int | None = None) -> dict:
-    """Parse ``--flag`` / ``--quick`` / ``--cpu-threads N`` from ``argv``, set ``XLA_FLAGS``
-    and the CPU thread pool (before JAX)."""
+    """Parse ``--flag`` / ``--quick`` / ``--cpu-threads N`` / ``--retain-memory`` from
+    ``argv``, set ``XLA_FLAGS``, the allocator and the CPU thread pool (before JAX)."""
     argv = sys.argv[1:] if argv is None else argv
     if _STATE:  # already set up in this process (a benchmark importing another)
         return dict(_STATE)
@@ -110,6 +111,12 @@ def setup(argv=None, *, devices: int | None = None) -> dict:
     os.environ["XLA_FLAGS"] = " ".join(flags)
     if "jax" in sys.modules:
         raise RuntimeError("benchmarks._common.setup must run before JAX is imported")
+    retain = "--retain-memory" in argv
+    if retain:  # before JAX starts its threads (suspjax.runtime)
+        from suspjax.runtime import retain_freed_memory
+
+        if not retain_freed_memory():
+            raise SystemExit("--retain-memory: needs glibc")
     threads = None
     if "--cpu-threads" in argv:
         # XLA's CPU pool is sized when JAX starts: limit it now (suspjax.runtime)
@@ -122,6 +129,7 @@ def setup(argv=None, *, devices: int | None = None) -> dict:
             "quick": "--quick" in argv,
             "xla_flags": os.environ["XLA_FLAGS"],
             "cpu_threads": threads,
+            "retain_memory": retain,
         }
     )
     return dict(_STATE)
@@ -156,6 +164,7 @@ def machine() -> dict:
         "devices": [str(d) for d in jax.devices()],
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "cpu_threads": _STATE.get("cpu_threads"),
+        "retain_memory": _STATE.get("retain_memory", False),
     }
 
 

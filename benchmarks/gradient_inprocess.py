@@ -85,6 +85,7 @@ def main():
     parser.add_argument("--duration", type=float, default=1.0)
     parser.add_argument("--calls", type=int, default=11)
     parser.add_argument("--cpu-threads", default=None)
+    parser.add_argument("--retain-memory", action="store_true", help="as the other benchmarks")
     parser.add_argument("--flag", action="store_true", help="as the other benchmarks")
     args = parser.parse_args()
     against = against_option(sys.argv)

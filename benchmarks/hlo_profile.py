@@ -244,6 +244,7 @@ def main():
     parser.add_argument("--split", action="store_true", help="split FLC parameters")
     parser.add_argument("--checkpoint", default="step", choices=("step", "adjoint", "none"))
     parser.add_argument("--cpu-threads", default=None)
+    parser.add_argument("--retain-memory", action="store_true", help="as the other benchmarks")
     parser.add_argument(
         "--ops", action="store_true", help="also each loop body's operations by opcode"
     )

@@ -75,6 +75,48 @@ def apply_cpu_threads(value) -> None:
         raise ConfigError(key, value, str(err)) from None
 
 
+RETAIN_MEMORY_ENV = "SUSPJAX_RETAIN_MEMORY"
+_TRUE = ("1", "true", "yes", "on")
+_FALSE = ("", "0", "false", "no", "off")
+
+
+def add_retain_memory_arg(parser) -> None:
+    """The ``--retain-memory`` option of the entry points (see :func:`apply_retain_memory`)."""
+    parser.add_argument(
+        "--retain-memory",
+        action="store_const",
+        const="1",
+        default=os.environ.get(RETAIN_MEMORY_ENV),
+        help="keep the memory programs free instead of returning it to the OS (glibc), so "
+        "a large program's temporaries are not faulted in again at every call; the process "
+        f"keeps its peak memory (default: off; env {RETAIN_MEMORY_ENV}=1; docs/PERFORMANCE.md)",
+    )
+
+
+def apply_retain_memory(value) -> None:
+    """Set glibc to retain freed memory (:func:`suspjax.runtime.retain_freed_memory`) when
+    asked; before :func:`apply_cpu_threads`, which starts JAX.
+
+    A value other than 1/0 (true/false, yes/no, on/off), or a JAX that has already started,
+    is a usage error naming ``--retain-memory``; on a C library other than glibc it says
+    so on stderr and goes on.
+    """
+    key = f"--retain-memory (or {RETAIN_MEMORY_ENV})"
+    text = "" if value is None else str(value).strip().lower()
+    if text in _FALSE:
+        return
+    if text not in _TRUE:
+        raise ConfigError(key, value, "1 or 0 (true/false, yes/no, on/off)")
+    from suspjax import runtime
+
+    try:
+        applied = runtime.retain_freed_memory()
+    except RuntimeError as err:
+        raise ConfigError(key, value, str(err)) from None
+    if not applied:
+        print(f"note: {key} needs glibc; this C library keeps its own settings", file=sys.stderr)
+
+
 def enable_dtype(dtype: str) -> None:
     """Switch JAX to 64-bit before any array is made, when the config asks for float64."""
     if dtype == "float64":

@@ -16,6 +16,10 @@ share the one pool: a sharded run over N host devices wants N threads.
 :func:`fast_compile_options` gives the per-program compile options of the tuning step: a
 program compiled once per tune and run a few hundred times, whose compile is most of a
 short tune's first seconds (docs/PERFORMANCE.md, attempt 48).
+
+:func:`retain_freed_memory` sets glibc's allocator to keep the memory a program frees, so a
+large program's temporaries are not faulted in afresh at every call (docs/PERFORMANCE.md,
+attempt 84).
 """
 
 from __future__ import annotations
@@ -70,6 +74,69 @@ def limit_cpu_threads(threads: int) -> int:
     finally:
         os.sched_setaffinity(0, set(allowed))
     return len(chosen)
+
+
+# glibc's mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_MAX = -4
+_M_ARENA_MAX = -8
+_INT_MAX = 2**31 - 1
+
+
+def _glibc():
+    """The process's C library when it is glibc (which has ``mallopt``), else ``None``."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None)
+        libc.gnu_get_libc_version  # noqa: B018 (only glibc has it)
+    except (OSError, AttributeError, TypeError):  # not glibc (macOS, musl, Windows)
+        return None
+    return libc
+
+
+def retain_freed_memory() -> bool:
+    """Keep the memory a program frees for the next call instead of returning it to the OS.
+
+    XLA:CPU allocates a program's temporaries at every call. Above glibc's mmap threshold
+    (at most 32 MiB) each allocation is a fresh mapping, whose pages the kernel faults in
+    and zeroes on first touch, and unmaps when it is freed: the adjoint gradient of
+    1 024 roads × 1 s (42 MiB of temporaries) takes ≈ 10 700 page faults, ≈ 20 ms of
+    system time, per call (docs/PERFORMANCE.md, attempt 84). This sets glibc's allocator to
+    serve every size from its heap (``M_MMAP_MAX`` 0), to keep freed memory there
+    (``M_TRIM_THRESHOLD`` 2 GiB) and to give every thread the one heap (``M_ARENA_MAX`` 1:
+    XLA's worker threads would otherwise allocate from their own arenas, which map anything
+    above 64 MiB afresh) — what ``MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=2147483647
+    MALLOC_ARENA_MAX=1`` in the environment do.
+
+    The price: the process keeps its peak memory until it exits. Worth it for a job that
+    calls one large program many times (a wide-batch gradient, a sweep); small batches
+    already reuse their memory (glibc's threshold adapts up to 32 MiB). Call it before the
+    first JAX computation, so XLA's threads take the shared heap.
+
+    Returns:
+        ``True`` where the settings were applied; ``False`` where the C library is not glibc
+        (nothing is changed: other allocators have their own settings).
+
+    Raises:
+        RuntimeError: JAX's backends have already started, or glibc refused a setting.
+    """
+    if backend_started():
+        raise RuntimeError(
+            "JAX's backends have already started, so XLA's threads may hold their own "
+            "arenas; retain freed memory before the first JAX computation"
+        )
+    libc = _glibc()
+    if libc is None:
+        return False
+    for name, option, value in (
+        ("M_ARENA_MAX", _M_ARENA_MAX, 1),
+        ("M_MMAP_MAX", _M_MMAP_MAX, 0),
+        ("M_TRIM_THRESHOLD", _M_TRIM_THRESHOLD, _INT_MAX),
+    ):
+        if libc.mallopt(option, value) != 1:
+            raise RuntimeError(f"glibc's mallopt refused {name}={value}")
+    return True
 
 
 #: XLA:CPU options for a program whose compile time matters more than a few per cent of its

@@ -43,6 +43,7 @@ def parse_args(argv=None):
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     _cli.add_cpu_threads_arg(parser)
+    _cli.add_retain_memory_arg(parser)
     return parser.parse_args(argv)
 
 
@@ -212,6 +213,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
 
     def body() -> int:
+        _cli.apply_retain_memory(args.retain_memory)
         _cli.apply_cpu_threads(args.cpu_threads)
         cfg = load_config(read_yaml(args.config))
         enable_dtype(cfg["simulation"]["dtype"])

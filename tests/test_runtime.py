@@ -1,5 +1,5 @@
-"""suspjax.runtime: limit_cpu_threads, the entry points' --cpu-threads option, and
-fast_compile_options."""
+"""suspjax.runtime: limit_cpu_threads, the entry points' --cpu-threads option,
+retain_freed_memory and their --retain-memory option, and fast_compile_options."""
 
 from __future__ import annotations
 
@@ -105,3 +105,97 @@ def test_fast_compile_options(monkeypatch):
     monkeypatch.delenv("XLA_FLAGS")
     monkeypatch.setattr(runtime, "FAST_COMPILE_CPU", {"xla_no_such_option": True})
     assert runtime.fast_compile_options() is None
+
+
+# In a fresh process with transparent huge pages off (so pages are 4 KiB wherever this runs):
+# a thread that allocates, touches and frees 80 MiB (above glibc's largest mmap threshold,
+# 32 MiB, and a thread arena's 64 MiB) four times, counting the page faults of each round;
+# with retain_freed_memory first, and a JAX program after it.
+RETAIN_SCRIPT = r"""
+import ctypes, json, resource, sys, threading
+libc = ctypes.CDLL(None)
+libc.prctl(41, 1, 0, 0, 0)  # PR_SET_THP_DISABLE
+libc.malloc.restype = ctypes.c_void_p
+libc.free.argtypes = [ctypes.c_void_p]
+from suspjax import runtime
+retained = runtime.retain_freed_memory() if sys.argv[1] == "retain" else None
+SIZE = 80 * 2**20
+faults = []
+def churn():
+    for _ in range(4):
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        block = libc.malloc(SIZE)
+        ctypes.memset(block, 1, SIZE)
+        libc.free(block)
+        faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+worker = threading.Thread(target=churn)
+worker.start(); worker.join()
+import jax.numpy as jnp
+value = float(jnp.sum(jnp.arange(4.0) ** 2))
+try:
+    runtime.retain_freed_memory()
+    second = "accepted"
+except RuntimeError as err:
+    second = str(err)
+print(json.dumps(dict(retained=retained, faults=faults, value=value, second=second)))
+"""
+
+
+def _retain_run(mode: str) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+    done = subprocess.run(
+        [sys.executable, "-c", RETAIN_SCRIPT, mode],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.skipif(runtime._glibc() is None, reason="retain_freed_memory sets glibc")
+def test_retain_freed_memory_in_a_fresh_process():
+    pages = 80 * 2**20 // 4096
+    plain, kept = _retain_run("plain"), _retain_run("retain")
+    # By default every round maps its 80 MiB afresh: every page faults again.
+    assert all(f > 0.9 * pages for f in plain["faults"]), plain["faults"]
+    # Retained: the first round faults the heap in, the others reuse it.
+    assert kept["retained"] is True
+    assert kept["faults"][0] > 0.9 * pages
+    assert all(f < 0.01 * pages for f in kept["faults"][1:]), kept["faults"]
+    assert kept["value"] == 14.0  # JAX runs on the retained heap
+    assert "already started" in kept["second"]
+
+
+def test_retain_freed_memory_refused_after_jax_started():
+    import jax.numpy as jnp
+
+    jnp.zeros(1).block_until_ready()
+    with pytest.raises(RuntimeError, match="already started"):
+        runtime.retain_freed_memory()
+
+
+@pytest.mark.parametrize("entry", ["suspjax.tune", "suspjax.simulate"])
+@pytest.mark.parametrize(
+    "flag, env, allowed",
+    [(True, None, "already started"), (False, "maybe", "1 or 0 (true/false")],
+)
+def test_retain_memory_option_errors(entry, flag, env, allowed, capsys, tmp_path, monkeypatch):
+    # JAX has started in this process, so the flag is refused with the reason; a bad value of
+    # the environment variable is refused naming it.
+    import jax.numpy as jnp
+
+    jnp.zeros(1).block_until_ready()
+    if env is None:
+        monkeypatch.delenv("SUSPJAX_RETAIN_MEMORY", raising=False)
+    else:
+        monkeypatch.setenv("SUSPJAX_RETAIN_MEMORY", env)
+    config = ROOT / "configs" / "front_axle.yaml"
+    argv = [str(config), "--out", str(tmp_path / "out")] + (["--retain-memory"] if flag else [])
+    code = importlib.import_module(entry).main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "--retain-memory (or SUSPJAX_RETAIN_MEMORY)" in err[0]
+    assert allowed in err[0]
+    assert not (tmp_path / "out").exists()
