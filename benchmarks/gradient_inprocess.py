@@ -57,9 +57,10 @@ def renamed_copy(checkout: str, folder: str) -> str:
     return RENAMED
 
 
-def programs(package: str, batch):
+def programs(package: str, batch, compiler_options: dict | None = None):
     """The compiled forward and value-and-gradient of ``package``'s tuning loss (the one
-    ``gradient.py`` and ``gradient_scaling.py`` time), and its raw parameters."""
+    ``gradient.py`` and ``gradient_scaling.py`` time), and its raw parameters;
+    ``compiler_options`` as ``jax.jit``'s."""
     pkg = importlib.import_module(package)
     fast = importlib.import_module(f"{package}.fast")
     fuzzy = importlib.import_module(f"{package}.controllers.fuzzy")
@@ -73,8 +74,11 @@ def programs(package: str, batch):
     vehicle = pkg.front_axle().default_params()
     loss = fast.make_loss(fast.front_axle(), fast.fuzzy_controller(), tunable, vehicle, DT, spec)
     raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), tunable.raw)
-    forward = jax.jit(lambda p, r: loss(p, r)[0]).lower(raw, batch).compile()
-    gradient = jax.jit(jax.value_and_grad(lambda p, r: loss(p, r)[0])).lower(raw, batch).compile()
+    value = jax.value_and_grad(lambda p, r: loss(p, r)[0])
+    forward = jax.jit(lambda p, r: loss(p, r)[0], compiler_options=compiler_options)
+    gradient = jax.jit(value, compiler_options=compiler_options)
+    forward = forward.lower(raw, batch).compile()
+    gradient = gradient.lower(raw, batch).compile()
     return forward, gradient, raw
 
 

@@ -19,7 +19,8 @@ short tune's first seconds (docs/PERFORMANCE.md, attempt 48).
 
 :func:`retain_freed_memory` sets glibc's allocator to keep the memory a program frees, so a
 large program's temporaries are not faulted in afresh at every call (docs/PERFORMANCE.md,
-attempt 84).
+attempt 84). :func:`wide_batch_compile_options` gives the per-program options of a wide batch:
+its kernels vectorised 512 bits wide (attempt 85).
 """
 
 from __future__ import annotations
@@ -145,7 +146,34 @@ def retain_freed_memory() -> bool:
 #: (``benchmarks/gradient.py``: 5.8 → 4.4 s) and runs up to ≈ 4 % slower
 #: (docs/PERFORMANCE.md, attempt 48).
 FAST_COMPILE_CPU = {"xla_cpu_use_fusion_emitters": False}
-(_OPTION,) = FAST_COMPILE_CPU
+
+#: XLA:CPU options for a wide-batch program (hundreds of roads or more, run many times):
+#: its kernels vectorised 512 bits wide instead of XLA's 256. On this project's AVX-512
+#: machine the closed loop over 1 024 / 8 192 roads ran 0.89× / 0.83× its time, the tuning
+#: loss over 1 024 roads 0.87× (forward) and 0.89× (gradient); no gain at 16 roads
+#: (``benchmarks/compile_options.py``, docs/PERFORMANCE.md, attempt 85). Results agree to
+#: float32 rounding, not bit for bit. Where the CPU has no 512-bit vectors LLVM splits
+#: them into the widths it has.
+WIDE_BATCH_CPU = {"xla_cpu_prefer_vector_width": 512}
+
+
+def _cpu_options(options: dict) -> dict | None:
+    """``options`` where the default backend is CPU, ``XLA_FLAGS`` names none of them (the
+    user's choice then applies to every program) and this JAX accepts them (checked by
+    compiling a one-operation program with them); else ``None``."""
+    import jax
+
+    if jax.default_backend() != "cpu":
+        return None
+    flags = os.environ.get("XLA_FLAGS", "")
+    if any(name in flags for name in options):
+        return None
+    options = dict(options)
+    try:
+        jax.jit(lambda x: x + 1.0, compiler_options=options).lower(0.0).compile()
+    except (TypeError, RuntimeError):  # no compiler_options in jit; an unknown option
+        return None
+    return options
 
 
 def fast_compile_options() -> dict | None:
@@ -158,13 +186,18 @@ def fast_compile_options() -> dict | None:
         program), or a JAX that does not know them (checked by compiling a one-operation
         program with them).
     """
-    import jax
+    return _cpu_options(FAST_COMPILE_CPU)
 
-    if jax.default_backend() != "cpu" or _OPTION in os.environ.get("XLA_FLAGS", ""):
-        return None
-    options = dict(FAST_COMPILE_CPU)
-    try:
-        jax.jit(lambda x: x + 1.0, compiler_options=options).lower(0.0).compile()
-    except (TypeError, RuntimeError):  # no compiler_options in jit; an unknown option
-        return None
-    return options
+
+def wide_batch_compile_options() -> dict | None:
+    """Compile options (``jax.jit(..., compiler_options=...)``) for a wide-batch program
+    on the default backend: :data:`WIDE_BATCH_CPU` on CPU.
+
+    Not for small batches (16 roads × 3 s: 0.85–1.0× in two runs), nor together with
+    :func:`fast_compile_options`' classic emitters, which the tuning step uses (its 16-road
+    gradient 0.91× XLA's defaults' with both, 0.89× with those alone).
+
+    Returns:
+        The options, or ``None`` as :func:`fast_compile_options`.
+    """
+    return _cpu_options(WIDE_BATCH_CPU)

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from suspjax import runtime
@@ -89,22 +90,30 @@ def test_cpu_threads_option_errors(entry, value, allowed, capsys, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_fast_compile_options(monkeypatch):
-    """On CPU the classic-emitter options (which this jaxlib accepts); None where XLA_FLAGS
-    names the option already, or for an option XLA does not know (instead of an error at
-    the first compile); no options elsewhere."""
+@pytest.mark.parametrize(
+    "function, constant, users_flag",
+    [
+        ("fast_compile_options", "FAST_COMPILE_CPU", "--xla_cpu_use_fusion_emitters=true"),
+        ("wide_batch_compile_options", "WIDE_BATCH_CPU", "--xla_cpu_prefer_vector_width=256"),
+    ],
+)
+def test_cpu_compile_options(function, constant, users_flag, monkeypatch):
+    """On CPU the options (classic emitters; 512-bit vectors), which this jaxlib accepts;
+    None where XLA_FLAGS names the option already, or for an option XLA does not know
+    (instead of an error at the first compile); no options elsewhere."""
     import jax
 
+    options = getattr(runtime, function)
     if jax.default_backend() != "cpu":
-        assert runtime.fast_compile_options() is None
+        assert options() is None
         return
     monkeypatch.delenv("XLA_FLAGS", raising=False)
-    assert runtime.fast_compile_options() == runtime.FAST_COMPILE_CPU
-    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")  # the user's
-    assert runtime.fast_compile_options() is None
+    assert options() == getattr(runtime, constant)
+    monkeypatch.setenv("XLA_FLAGS", users_flag)  # the user's
+    assert options() is None
     monkeypatch.delenv("XLA_FLAGS")
-    monkeypatch.setattr(runtime, "FAST_COMPILE_CPU", {"xla_no_such_option": True})
-    assert runtime.fast_compile_options() is None
+    monkeypatch.setattr(runtime, constant, {"xla_no_such_option": True})
+    assert options() is None
 
 
 # In a fresh process with transparent huge pages off (so pages are 4 KiB wherever this runs):
@@ -199,3 +208,33 @@ def test_retain_memory_option_errors(entry, flag, env, allowed, capsys, tmp_path
     assert len(err) == 1 and "--retain-memory (or SUSPJAX_RETAIN_MEMORY)" in err[0]
     assert allowed in err[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_wide_batch_compile_options_compute_the_same():
+    """The batched closed loop compiled with the wide-batch options gives XLA's defaults'
+    metrics to float32 rounding (vectorised differently, not bit for bit)."""
+    import jax
+    import jax.numpy as jnp
+
+    from suspjax import fast, front_axle
+    from suspjax.controllers import fuzzy
+
+    options = runtime.wide_batch_compile_options()
+    if options is None:
+        pytest.skip("no wide-batch options on this backend")
+    roads = fast.iso8608_batch(
+        jax.random.PRNGKey(3), 0.2, 1e-3, 40, road_class="C", dtype=jnp.float32
+    )
+    vehicle, params = front_axle().default_params(), fuzzy.thesis_params(dtype=jnp.float32)
+
+    def run(r):
+        res = fast.simulate(fast.front_axle(), vehicle, fast.fuzzy_controller(), params, r, 1e-3)
+        return res.metrics
+
+    default = jax.jit(run)(roads)
+    wide = jax.jit(run, compiler_options=options)(roads)
+    assert set(wide) == set(default)
+    for name in default:
+        a, b = map(np.asarray, (default[name], wide[name]))
+        assert np.all(np.isfinite(b)), name
+        np.testing.assert_allclose(b, a, rtol=2e-5, atol=1e-7 * np.max(np.abs(a)), err_msg=name)
