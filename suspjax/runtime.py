@@ -151,7 +151,9 @@ FAST_COMPILE_CPU = {"xla_cpu_use_fusion_emitters": False}
 #: its kernels vectorised 512 bits wide instead of XLA's 256. On this project's AVX-512
 #: machine the closed loop over 1 024 / 8 192 roads ran 0.89× / 0.83× its time, the tuning
 #: loss over 1 024 roads 0.87× (forward) and 0.89× (gradient); no gain at 16 roads
-#: (``benchmarks/compile_options.py``, docs/PERFORMANCE.md, attempt 85). Results agree to
+#: (``benchmarks/compile_options.py`` on one thread, docs/PERFORMANCE.md, attempt 85; with the
+#: default two-thread pool not resolved: 0.92× on the closed loop, 1.03× / 1.09× on the
+#: loss, between variants whose timings swung 0.76–1.27×). Results agree to
 #: float32 rounding, not bit for bit. Where the CPU has no 512-bit vectors LLVM splits
 #: them into the widths it has.
 WIDE_BATCH_CPU = {"xla_cpu_prefer_vector_width": 512}
