@@ -174,6 +174,31 @@ def block(x):
     return jax.block_until_ready(x)
 
 
+def alternate(programs: dict, calls: int, clock=time.perf_counter) -> tuple[dict, dict]:
+    """Programs compared in one process: ``programs`` maps a key to ``(fn, args)``; after one
+    warm-up call each, ``calls`` rounds call every program once in turn. Returns each key's
+    minimum time (``clock``: wall by default, ``time.process_time`` for CPU) and its output,
+    so what the process and the machine do to all of them cancels."""
+    best = dict.fromkeys(programs, float("inf"))
+    out = {}
+    for fn, args in programs.values():
+        block(fn(*args))
+    for _ in range(calls):
+        for key, (fn, args) in programs.items():
+            t0 = clock()
+            out[key] = block(fn(*args))
+            best[key] = min(best[key], clock() - t0)
+    return best, out
+
+
+def abs_sum(tree) -> float:
+    """Σ|x| over a pytree's leaves: equal sums say two programs computed the same."""
+    import jax
+    import jax.numpy as jnp
+
+    return float(sum(jnp.sum(jnp.abs(x)) for x in jax.tree.leaves(tree)))
+
+
 def timed(fn, *args, repeats: int = 3, warmup: int = 1, barrier=None) -> dict:
     """Median wall and process-CPU seconds of ``fn(*args)`` over ``repeats`` (after warm-up).
 

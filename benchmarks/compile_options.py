@@ -15,7 +15,6 @@ that they compute the same (to float32 rounding).
 from __future__ import annotations
 
 import sys
-import time
 
 from _common import setup  # noqa: I001
 
@@ -23,8 +22,15 @@ OPTS = setup(sys.argv[1:])
 
 import closed_loop  # noqa: E402
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-from _common import block, int_option, machine, table, threads_suffix, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    abs_sum,
+    alternate,
+    int_option,
+    machine,
+    table,
+    threads_suffix,
+    write_json,
+)
 from gradient import roads as loss_roads  # noqa: E402
 from gradient_inprocess import programs  # noqa: E402
 
@@ -40,34 +46,16 @@ CLOSED_LOOP = (1024,) if OPTS["quick"] else (1024, 8192)
 LOSS = ((1024, 1.0),) if OPTS["quick"] else ((16, 3.0), (1024, 1.0))
 
 
-def _abs_sum(tree) -> float:
-    return float(sum(jnp.sum(jnp.abs(x)) for x in jax.tree.leaves(tree)))
-
-
-def alternate(compiled: dict, args, calls: int) -> tuple[dict, dict]:
-    """Each program's minimum wall time over ``calls`` alternating calls, and its output."""
-    best = dict.fromkeys(compiled, float("inf"))
-    out = {}
-    for fn in compiled.values():
-        block(fn(*args))
-    for _ in range(calls):
-        for key, fn in compiled.items():
-            t0 = time.perf_counter()
-            out[key] = block(fn(*args))
-            best[key] = min(best[key], time.perf_counter() - t0)
-    return best, out
-
-
 def closed_loop_rows(calls: int) -> list[dict]:
     rows = []
     for n in CLOSED_LOOP:
         roads = closed_loop.make_roads(n)
         run = closed_loop.fast_forward()
         compiled = {
-            name: jax.jit(run, compiler_options=o).lower(roads).compile()
+            name: (jax.jit(run, compiler_options=o).lower(roads).compile(), (roads,))
             for name, o in VARIANTS.items()
         }
-        best, out = alternate(compiled, (roads,), calls)
+        best, out = alternate(compiled, calls)
         base = best["XLA's defaults"]
         for name in VARIANTS:
             rows.append(
@@ -79,7 +67,7 @@ def closed_loop_rows(calls: int) -> list[dict]:
                     "seconds": best[name],
                     "M_road_steps_per_s": n * closed_loop.N_STEPS / best[name] / 1e6,
                     "time_over_default": best[name] / base,
-                    "output_abs_sum": f"{_abs_sum(out[name][0]):.7g}",
+                    "output_abs_sum": f"{abs_sum(out[name][0]):.7g}",
                 }
             )
     return rows
@@ -92,8 +80,9 @@ def loss_rows(calls: int) -> list[dict]:
         compiled = {}
         for name, o in VARIANTS.items():
             forward, gradient, raw = programs("suspjax", batch, compiler_options=o)
-            compiled[name, "forward"], compiled[name, "gradient"] = forward, gradient
-        best, out = alternate(compiled, (raw, batch), calls)
+            compiled[name, "forward"] = forward, (raw, batch)
+            compiled[name, "gradient"] = gradient, (raw, batch)
+        best, out = alternate(compiled, calls)
         for name in VARIANTS:
             for part in ("forward", "gradient"):
                 rows.append(
@@ -109,7 +98,7 @@ def loss_rows(calls: int) -> list[dict]:
                             if part == "gradient"
                             else None
                         ),
-                        "output_abs_sum": f"{_abs_sum(out[name, part]):.7g}",
+                        "output_abs_sum": f"{abs_sum(out[name, part]):.7g}",
                     }
                 )
     return rows

@@ -33,8 +33,9 @@ OPTS = setup(sys.argv[1:])
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 from _common import (  # noqa: E402
+    abs_sum,
     against_option,
-    block,
+    alternate,
     commit_of,
     machine,
     table,
@@ -101,36 +102,28 @@ def main():
         sys.path.insert(0, folder)
         other = f"commit {commit_of(against)}"
         labels = {"this checkout": "suspjax", other: renamed_copy(against, folder)}
-        compiled = {label: programs(package, batch) for label, package in labels.items()}
-        best = {label: [float("inf"), float("inf")] for label in compiled}
-        outputs = {}
-        for forward, gradient, raw in compiled.values():
-            block(forward(raw, batch))
-            block(gradient(raw, batch))
-        for _ in range(args.calls):
-            for label, (forward, gradient, raw) in compiled.items():
-                for i, fn in enumerate((forward, gradient)):
-                    t0 = time.process_time()
-                    out = block(fn(raw, batch))
-                    best[label][i] = min(best[label][i], time.process_time() - t0)
-                outputs[label] = out
+        compiled = {}
+        for label, package in labels.items():
+            forward, gradient, raw = programs(package, batch)
+            compiled[label, "forward"] = forward, (raw, batch)
+            compiled[label, "gradient"] = gradient, (raw, batch)
+        best, outputs = alternate(compiled, args.calls, clock=time.process_time)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     rows = []
-    for label in compiled:
-        value, grad = outputs[label]
-        grad_sum = sum(float(jnp.sum(jnp.abs(g))) for g in jax.tree.leaves(grad))
+    for label in labels:
+        value, grad = outputs[label, "gradient"]
         rows.append(
             {
                 "suspjax": label,
                 "B": args.roads,
                 "duration_s": args.duration,
-                "forward_cpu_s": best[label][0],
-                "gradient_cpu_s": best[label][1],
-                "ratio": best[label][1] / best[label][0],
-                "gradient_over_against": best[label][1] / best[other][1],
+                "forward_cpu_s": best[label, "forward"],
+                "gradient_cpu_s": best[label, "gradient"],
+                "ratio": best[label, "gradient"] / best[label, "forward"],
+                "gradient_over_against": best[label, "gradient"] / best[other, "gradient"],
                 "loss": f"{float(value):.7g}",
-                "gradient_abs_sum": f"{grad_sum:.7g}",
+                "gradient_abs_sum": f"{abs_sum(grad):.7g}",
             }
         )
     print(

@@ -102,7 +102,7 @@ def retain_freed_memory() -> bool:
     XLA:CPU allocates a program's temporaries at every call. Above glibc's mmap threshold
     (at most 32 MiB) each allocation is a fresh mapping, whose pages the kernel faults in
     and zeroes on first touch, and unmaps when it is freed: the adjoint gradient of
-    1 024 roads × 1 s (42 MiB of temporaries) takes ≈ 10 700 page faults, ≈ 20 ms of
+    1 024 roads × 1 s (42 MiB of temporaries) takes ≈ 10 700 page faults, ≈ 25 ms of
     system time, per call (docs/PERFORMANCE.md, attempt 84). This sets glibc's allocator to
     serve every size from its heap (``M_MMAP_MAX`` 0), to keep freed memory there
     (``M_TRIM_THRESHOLD`` 2 GiB) and to give every thread the one heap (``M_ARENA_MAX`` 1:
@@ -195,9 +195,8 @@ def wide_batch_compile_options() -> dict | None:
     """Compile options (``jax.jit(..., compiler_options=...)``) for a wide-batch program
     on the default backend: :data:`WIDE_BATCH_CPU` on CPU.
 
-    Not for small batches (16 roads × 3 s: 0.85–1.0× in two runs), nor together with
-    :func:`fast_compile_options`' classic emitters, which the tuning step uses (its 16-road
-    gradient 0.91× XLA's defaults' with both, 0.89× with those alone).
+    Not for small batches (16 roads × 3 s: forward 0.995×, gradient 1.01×), such as the
+    tuning step's, which :func:`fast_compile_options` compiles with XLA's classic emitters.
 
     Returns:
         The options, or ``None`` as :func:`fast_compile_options`.

@@ -212,7 +212,7 @@ def test_retain_memory_option_errors(entry, flag, env, allowed, capsys, tmp_path
 
 def test_wide_batch_compile_options_compute_the_same():
     """The batched closed loop compiled with the wide-batch options gives XLA's defaults'
-    metrics to float32 rounding (vectorised differently, not bit for bit)."""
+    metrics to float32 rounding (vectorised differently, it need not be bit for bit)."""
     import jax
     import jax.numpy as jnp
 
