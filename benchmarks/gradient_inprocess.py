@@ -12,7 +12,10 @@ the gradient over its own forward, the gradient of this checkout over the other'
 loss and gradient sums (equal where the change is exact).
 
     python benchmarks/gradient_inprocess.py --against DIR [--roads 1024] [--duration 1]
-           [--calls 11] [--cpu-threads N] [--flag]
+           [--calls 11] [--cpu-threads N] [--retain-memory] [--store-stages] [--flag]
+
+``--store-stages``: both checkouts' gradients with ``fast.front_axle(store_stages=True)``
+(the other checkout must have the option: 3460222 or later).
 """
 
 from __future__ import annotations
@@ -94,6 +97,9 @@ def main():
     parser.add_argument("--cpu-threads", default=None)
     parser.add_argument("--retain-memory", action="store_true", help="as the other benchmarks")
     parser.add_argument("--flag", action="store_true", help="as the other benchmarks")
+    parser.add_argument(
+        "--store-stages", action="store_true", help="fast.front_axle(store_stages=True), both"
+    )
     args = parser.parse_args()
     against = against_option(sys.argv)
     if args.roads < 1 or args.duration <= 0 or args.calls < 1:
@@ -106,7 +112,7 @@ def main():
         labels = {"this checkout": "suspjax", other: renamed_copy(against, folder)}
         compiled = {}
         for label, package in labels.items():
-            forward, gradient, raw = programs(package, batch)
+            forward, gradient, raw = programs(package, batch, store_stages=args.store_stages)
             compiled[label, "forward"] = forward, (raw, batch)
             compiled[label, "gradient"] = gradient, (raw, batch)
         best, outputs = alternate(compiled, args.calls, clock=time.process_time)
@@ -120,6 +126,7 @@ def main():
                 "suspjax": label,
                 "B": args.roads,
                 "duration_s": args.duration,
+                "store_stages": args.store_stages,
                 "forward_cpu_s": best[label, "forward"],
                 "gradient_cpu_s": best[label, "gradient"],
                 "ratio": best[label, "gradient"] / best[label, "forward"],
