@@ -64,8 +64,8 @@ def renamed_copy(checkout: str, folder: str) -> str:
 def programs(package: str, batch, compiler_options: dict | None = None, store_stages: bool = False):
     """The compiled forward and value-and-gradient of ``package``'s tuning loss (the one
     ``gradient.py`` and ``gradient_scaling.py`` time), and its raw parameters;
-    ``compiler_options`` as ``jax.jit``'s; ``store_stages`` as ``fast.front_axle``'s (only
-    this checkout has it)."""
+    ``compiler_options`` as ``jax.jit``'s; ``store_stages`` as ``fast.front_axle``'s (a
+    checkout at 3460222 or later)."""
     pkg = importlib.import_module(package)
     fast = importlib.import_module(f"{package}.fast")
     fuzzy = importlib.import_module(f"{package}.controllers.fuzzy")
@@ -152,7 +152,7 @@ def main():
         )
     )
     write_json(
-        "gradient_inprocess" + threads_suffix(),
+        "gradient_inprocess" + threads_suffix() + ("_stored" if args.store_stages else ""),
         {"machine": machine(), "calls": args.calls, "against": against, "rows": rows},
     )
 

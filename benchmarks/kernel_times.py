@@ -3,23 +3,25 @@
 ``hlo_profile.py`` counts what each kernel of the loss's forward and gradient executes and
 moves; this script measures how long each one runs. It compiles ``gradient.py``'s tuning
 loss (the thesis FLC on the front axle, every group free) with XLA:CPU's per-kernel trace
-annotations (``compiler_options={"xla_cpu_enable_xprof_traceme": True}``), times one
-untraced call of each program, then records one call of each under ``jax.profiler`` and
+annotations (``compiler_options={"xla_cpu_enable_xprof_traceme": True}``), times each
+program untraced (the fastest of ``--calls`` calls after a warm-up), then records one call of
+each under ``jax.profiler`` and
 sums the trace's kernel events by kernel, attributed (as ``hlo_profile.py`` does) to the
 loop body — the forward's step loop, the gradient's forward step loop, its backward step
 loop, or outside them — and to the source line of the kernel's root.
 
 Tracing costs time of its own in every kernel event. The script reports it as the
-*inflation per kernel call*: the traced kernels' summed time less the untraced call's
-time, over the number of kernel calls (an upper bound: it counts the executor's own work
-between kernels as inflation too). ``corrected`` subtracts it from every line (never below
-zero), so a line of many small kernels shrinks and a few large kernels keep their time;
-the large kernels are the ones to trust (docs/PERFORMANCE.md, run 19). At a few hundred
-roads the inflation is several times the kernels' own time (256 roads: the traced sum ≈ 4×
-the untraced call) and the corrected lines say little: measure 1 024 roads or more.
+*inflation per kernel call*: the traced kernels' summed time less the fastest untraced
+call's, over the number of kernel calls — a lower bound, since the executor's own time
+between kernels is in the untraced call but in no kernel event. ``corrected`` subtracts it
+from every line (never below zero), so a corrected line is an upper bound on its kernels'
+time: a line of many small kernels shrinks but stays uncertain, a few large kernels keep
+their time and are the ones to trust (docs/PERFORMANCE.md, run 19). At a few hundred roads
+the inflation is several times the kernels' own time and the corrected lines say little:
+measure 1 024 roads or more.
 
     taskset -c 0 python benchmarks/kernel_times.py --cpu-threads 1 [--retain-memory]
-           [--roads 1024] [--duration 1] [--store-stages] [--top 25]
+           [--roads 1024] [--duration 1] [--store-stages] [--calls 5] [--top 25]
 """
 
 from __future__ import annotations
