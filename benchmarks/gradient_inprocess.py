@@ -77,6 +77,7 @@ def programs(package: str, batch, compiler_options: dict | None = None, store_st
         cost.CostWeights(*SPEC.weights), cost.CostReferences(*SPEC.references), *SPEC[2:]
     )
     vehicle = pkg.front_axle().default_params()
+    # the keyword only when asked for: an --against checkout older than 3460222 lacks it
     model = fast.front_axle(store_stages=True) if store_stages else fast.front_axle()
     loss = fast.make_loss(model, fast.fuzzy_controller(), tunable, vehicle, DT, spec)
     raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), tunable.raw)

@@ -145,23 +145,28 @@ class Hlo:
                     by_op[m.group(2)] += _elements(m.group(1))
         return total
 
+    def kernels(self, comp: str):
+        """``(name, opcode, side, where, line)`` of each kernel one execution of ``comp``
+        launches: ``side`` ``"bwd"`` for a transpose's (reverse mode), ``"fwd"`` otherwise,
+        ``where`` its root's ``"file:line function"``."""
+        for line in self.comps.get(comp, []):
+            m = INSTRUCTION.match(line)
+            if not m or m.group(2) not in _KERNELS:
+                continue
+            name = re.match(r"\s*(?:ROOT )?%?([\w.\-]+) =", line).group(1)
+            op_name = re.search(r'op_name="([^"]+)"', line)
+            side = "bwd" if op_name and "transpose" in op_name.group(1) else "fwd"
+            yield name, m.group(2), side, self._where(line), line
+
     def profile(self, body: str):
         """Kernels, elementwise operations and bytes moved (read + written, :meth:`traffic`)
         of one loop body's iteration, each by (fwd / bwd, opcode, source line)."""
         kernels, ops, moved = collections.Counter(), collections.Counter(), collections.Counter()
-        for line in self.comps[body]:
-            m = INSTRUCTION.match(line)
-            if not m or m.group(2) not in _KERNELS:
-                continue
-            name = re.search(r'op_name="([^"]+)"', line)
-            key = (
-                "bwd" if name and "transpose" in name.group(1) else "fwd",
-                m.group(2) if m.group(2) != "fusion" else "",
-                self._where(line),
-            )
+        for _, opcode, side, where, line in self.kernels(body):
+            key = (side, opcode if opcode != "fusion" else "", where)
             kernels[key] += 1
             moved[key] += sum(self.traffic(body, line))
-            if m.group(2) == "fusion":
+            if opcode == "fusion":
                 ops[key] += self.work(re.search(r"calls=%?([\w.\-]+)", line).group(1))
         return kernels, ops, moved
 

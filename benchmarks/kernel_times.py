@@ -4,8 +4,8 @@
 moves; this script measures how long each one runs. It compiles ``gradient.py``'s tuning
 loss (the thesis FLC on the front axle, every group free) with XLA:CPU's per-kernel trace
 annotations (``compiler_options={"xla_cpu_enable_xprof_traceme": True}``), times each
-program untraced (the fastest of ``--calls`` calls after a warm-up), then records one call of
-each under ``jax.profiler`` and
+program untraced (the fastest of ``--calls`` calls, the two alternating after a warm-up:
+``_common.alternate``), then records one call of each under ``jax.profiler`` and
 sums the trace's kernel events by kernel, attributed (as ``hlo_profile.py`` does) to the
 loop body — the forward's step loop, the gradient's forward step loop, its backward step
 loop, or outside them — and to the source line of the kernel's root.
@@ -31,21 +31,19 @@ import collections
 import glob
 import gzip
 import json
-import re
 import shutil
 import sys
 import tempfile
-import time
 
 from _common import setup  # noqa: I001
 
 OPTS = setup(sys.argv[1:])
 
 import jax  # noqa: E402
-from _common import block, machine, table, threads_suffix, write_json  # noqa: E402
-from gradient import roads  # noqa: E402
+from _common import alternate, block, machine, table, threads_suffix, write_json  # noqa: E402
+from gradient import DT, roads  # noqa: E402
 from gradient_inprocess import programs  # noqa: E402
-from hlo_profile import _KERNELS, INSTRUCTION, Hlo  # noqa: E402
+from hlo_profile import Hlo  # noqa: E402
 
 #: The profiler's trace holds at most this many events; a call with more loses some.
 TRACE_EVENTS = 1_000_000
@@ -67,16 +65,10 @@ def kernel_sites(compiled) -> dict:
             backward = any(side == "bwd" for side, _, _ in kernels)
             step_loops[body] = "backward steps" if backward else "forward steps"
     sites = {}
-    for comp, lines in hlo.comps.items():
+    for comp in hlo.comps:
         loop = step_loops.get(comp, "chunk loops" if comp in hlo.bodies else "outside loops")
-        for line in lines:
-            m = INSTRUCTION.match(line)
-            if not m or m.group(2) not in _KERNELS:
-                continue
-            name = re.match(r"\s*(?:ROOT )?%?([\w.\-]+) =", line).group(1)
-            op_name = re.search(r'op_name="([^"]+)"', line)
-            side = "bwd" if op_name and "transpose" in op_name.group(1) else "fwd"
-            sites[name] = (loop, f"{side} {hlo._where(line)}", sum(hlo.traffic(comp, line)))
+        for name, _, side, where, line in hlo.kernels(comp):
+            sites[name] = (loop, f"{side} {where}", sum(hlo.traffic(comp, line)))
     return sites
 
 
@@ -116,23 +108,20 @@ def main():
     if args.roads < 1 or args.duration <= 0 or args.calls < 1 or args.top < 1:
         raise SystemExit("--roads, --calls, --top: whole numbers >= 1; --duration: seconds > 0")
     batch = roads(args.roads, args.duration)
-    n_steps = round(args.duration / 1e-3)
+    n_steps = round(args.duration / DT)
     forward, gradient, raw = programs(
         "suspjax",
         batch,
         compiler_options={"xla_cpu_enable_xprof_traceme": True},
         store_stages=args.store_stages,
     )
+    compiled = {"forward": (forward, (raw, batch)), "gradient": (gradient, (raw, batch))}
+    fastest, _ = alternate(compiled, args.calls)  # untraced, wall time
     rows, summary = [], []
-    for label, fn in (("forward", forward), ("gradient", gradient)):
+    for label, (fn, fn_args) in compiled.items():
         sites = kernel_sites(fn)
-        block(fn(raw, batch))
-        untraced = float("inf")
-        for _ in range(args.calls):
-            t0 = time.perf_counter()
-            block(fn(raw, batch))
-            untraced = min(untraced, time.perf_counter() - t0)
-        duration, calls, n_events = traced_kernels(fn, (raw, batch))
+        untraced = fastest[label]
+        duration, calls, n_events = traced_kernels(fn, fn_args)
         if n_events >= TRACE_EVENTS:
             print(f"warning: the {label}'s trace is full ({n_events} events): use --duration less")
         known = [k for k in duration if k in sites]
