@@ -61,11 +61,18 @@ def renamed_copy(checkout: str, folder: str) -> str:
     return RENAMED
 
 
-def programs(package: str, batch, compiler_options: dict | None = None, store_stages: bool = False):
+def programs(
+    package: str,
+    batch,
+    compiler_options: dict | None = None,
+    store_stages: bool = False,
+    loss_options: dict | None = None,
+):
     """The compiled forward and value-and-gradient of ``package``'s tuning loss (the one
     ``gradient.py`` and ``gradient_scaling.py`` time), and its raw parameters;
     ``compiler_options`` as ``jax.jit``'s; ``store_stages`` as ``fast.front_axle``'s (a
-    checkout at 3460222 or later)."""
+    checkout at 3460222 or later); ``loss_options`` go to ``fast.make_loss`` (and so to
+    ``fast.simulate``: e.g. ``{"block_size": None}``)."""
     pkg = importlib.import_module(package)
     fast = importlib.import_module(f"{package}.fast")
     fuzzy = importlib.import_module(f"{package}.controllers.fuzzy")
@@ -79,7 +86,9 @@ def programs(package: str, batch, compiler_options: dict | None = None, store_st
     vehicle = pkg.front_axle().default_params()
     # the keyword only when asked for: an --against checkout older than 3460222 lacks it
     model = fast.front_axle(store_stages=True) if store_stages else fast.front_axle()
-    loss = fast.make_loss(model, fast.fuzzy_controller(), tunable, vehicle, DT, spec)
+    loss = fast.make_loss(
+        model, fast.fuzzy_controller(), tunable, vehicle, DT, spec, **(loss_options or {})
+    )
     raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), tunable.raw)
     value = jax.value_and_grad(lambda p, r: loss(p, r)[0])
     forward = jax.jit(lambda p, r: loss(p, r)[0], compiler_options=compiler_options)

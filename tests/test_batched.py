@@ -256,10 +256,11 @@ def test_tuning_gradient_matches_per_road():
     np.testing.assert_allclose(along, central, rtol=1e-5)
 
 
-def test_wide_batch_gradient_matches_per_road():
+def test_wide_batch_gradient_matches_per_road(monkeypatch):
     """Above STACK_BELOW roads make_loss's reverse mode changes layout (docs/PERFORMANCE.md,
     attempts 60-61): the Wk filters' state as separate rows and the recompute reading
-    per-road copies of the FLC's parameters. Its gradient equals the per-road tuner's."""
+    per-road copies of the FLC's parameters. Its gradient equals the per-road tuner's, with
+    the RK4 stages stored (attempt 86) and in a padded block (attempt 93)."""
     model, vehicle = front_axle(), front_axle().default_params()
     n = STACK_BELOW + 4
     t = roads.time_grid(0.15, DT)
@@ -279,10 +280,22 @@ def test_wide_batch_gradient_matches_per_road():
     spec = SPEC._replace(skip=SKIP)
     ref_loss = make_loss(model, fuzzy.fuzzy_controller(), tunable, vehicle, DT, spec)
     want = jax.jit(jax.grad(lambda p: ref_loss(p, road_batch)[0]))(point)
-    for model_fast in (fast.front_axle(), fast.front_axle(store_stages=True)):
+    ref_value = jax.jit(lambda p: ref_loss(p, road_batch)[0])(point)
+    for model_fast, padded in (
+        (fast.front_axle(), False),
         # store_stages: the RK4 stages' values stored, not recomputed (attempt 86)
+        (fast.front_axle(store_stages=True), False),
+        # block_size="auto" pads 1 024 float32 roads to 1 040 (attempt 93); forced here on
+        # these 68 (to 73, the last road repeated): the padding's results are dropped
+        (fast.front_axle(), True),
+    ):
+        if padded:
+            monkeypatch.setattr(fast.core, "cache_width", lambda width, itemsize: width + 5)
+            if jax.default_backend() == "cpu":  # "auto" pads on CPU only
+                assert fast.core._resolve_block("auto", n, 8, "adjoint") == (1, n + 5)
         loss = fast_loss(model_fast, fast.fuzzy_controller(), tunable, vehicle, DT, spec)
-        got = jax.jit(jax.grad(lambda p, loss=loss: loss(p, road_batch)[0]))(point)
+        value, got = jax.jit(jax.value_and_grad(lambda p, loss=loss: loss(p, road_batch)[0]))(point)
+        np.testing.assert_allclose(value, ref_value, rtol=1e-9)
         for a, b in zip(
             jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(want), strict=True
         ):
@@ -613,6 +626,50 @@ def test_blocks_batch_params_and_chunks_agree():
     _check_metrics(whole, blocked, rtol=1e-12)
     _check_metrics(whole, chunked, rtol=1e-11)
     _check_metrics({k: v[2:3] for k, v in whole.items()}, alone, rtol=1e-12)
+
+
+def test_block_plan_equal_blocks_and_padded_widths():
+    """``block_size``: "auto" on CPU runs as few equal blocks of at most CPU_BLOCK roads as
+    cover the batch, a wide ``checkpoint="adjoint"`` block padded where each of its arrays
+    would span a multiple of 4 KiB (attempt 93); an int gives blocks of exactly that size;
+    anything else is refused with the value named."""
+    plan, width = fast.core._resolve_block, fast.core.cache_width
+    assert [width(n, 4) for n in (1024, 1023, 1008, 1000, 768, 512, 2048)] == [
+        1040,
+        1040,
+        1008,
+        1000,
+        768,
+        512,
+        2064,
+    ]
+    assert [width(n, 8) for n in (512, 511, 500, 256)] == [520, 520, 500, 256]
+    assert plan(3, 10, 8, "step") == (4, 3) and plan(16, 10, 8, "adjoint") is None
+    assert plan(None, 5000, 4, "adjoint") is None
+    if jax.default_backend() == "cpu":
+        assert fast.core.CPU_BLOCK == 1024
+        assert plan("auto", 1024, 4, "step") is None
+        assert plan("auto", 1024, 4, "adjoint") == (1, 1040)
+        assert plan("auto", 1008, 4, "adjoint") is None
+        assert plan("auto", 8192, 4, "step") == (8, 1024)
+        assert plan("auto", 8192, 4, "adjoint") == (8, 1040)
+        assert plan("auto", 1500, 4, "step") == (2, 750)
+        assert plan("auto", 64, 4, "adjoint") is None  # the small layout: never padded
+        assert plan("auto", 512, 8, "adjoint") == (1, 520)
+    else:
+        assert plan("auto", 8192, 4, "adjoint") is None
+    zeros = jnp.zeros((2, 11, 2))
+    for bad in (0, -4, 2.5, "big", True):
+        with pytest.raises(ValueError, match=f"block_size={bad!r} is not allowed"):
+            fast.simulate(
+                fast.front_axle(),
+                front_axle().default_params(),
+                fast.passive(),
+                (),
+                zeros,
+                DT,
+                block_size=bad,
+            )
 
 
 def test_memory_does_not_grow_with_duration():

@@ -720,13 +720,64 @@ def _metric_names(model, dtype, step_like):
 #: ``(block,)`` arrays) stays in the core's caches; measured in docs/PERFORMANCE.md.
 CPU_BLOCK = 1024
 
+#: ``block_size="auto"`` pads a wide ``checkpoint="adjoint"`` block on CPU whose
+#: ``(block,)`` arrays, as XLA lays them out (64-byte aligned), each span a multiple of
+#: this many bytes: XLA then places them a multiple of it apart, so the same element of
+#: every array falls into the same set of a first-level cache indexed by the address
+#: modulo 4 KiB, and the backward's largest kernels, which read 35-44 arrays at once,
+#: presumably evict their own inputs (not measured with cache counters). 1 024 float32
+#: roads padded to 1 040: the tuning gradient 10-19 % faster, its forward no slower; 512
+#: roads (2 KiB arrays) padded to 528 gained about the padding's 3 %, so are not padded;
+#: the closed loop's forward (``checkpoint="step"``) is not faster padded
+#: (docs/PERFORMANCE.md, attempt 93).
+ALIASED_BYTES = 4096
+#: XLA:CPU's buffer alignment, bytes: the padding adds one such line per array.
+CACHE_LINE = 64
 
-def _resolve_block(block_size, batch):
-    if block_size == "auto":
+
+def cache_width(width: int, itemsize: int) -> int:
+    """``width`` roads; or, where its ``(width,)`` arrays of ``itemsize``-byte elements,
+    aligned to :data:`CACHE_LINE` bytes, each span a multiple of :data:`ALIASED_BYTES`, as
+    many roads as fill one line more (whole lines: no remainder in the kernels' vector
+    loops; 1 024 float32 roads run as 1 040)."""
+    stride = -(-width * itemsize // CACHE_LINE) * CACHE_LINE
+    if stride % ALIASED_BYTES:
+        return width
+    return (stride + CACHE_LINE) // itemsize
+
+
+def _resolve_block(block_size, batch: int, itemsize: int, checkpoint) -> tuple[int, int] | None:
+    """``(n_blocks, width)``: the batch run as ``n_blocks`` blocks of ``width`` roads, padded
+    to ``n_blocks * width`` (the last road repeated, the extra results dropped); ``None``:
+    the batch as it is. ``"auto"`` on CPU: as few blocks of at most :data:`CPU_BLOCK` roads
+    as cover the batch, of equal width, that width padded by :func:`cache_width` for a
+    wide ``checkpoint="adjoint"`` batch; elsewhere the whole batch. An int: blocks of
+    exactly that many roads."""
+    auto = isinstance(block_size, str) and block_size == "auto"
+    valid = block_size is None or (
+        isinstance(block_size, (int, np.integer))
+        and not isinstance(block_size, bool)
+        and block_size >= 1
+    )
+    if not (auto or valid):
+        raise ValueError(
+            f"block_size={block_size!r} is not allowed: give 'auto', None or a whole number "
+            "of roads >= 1"
+        )
+    if auto:
         block_size = CPU_BLOCK if jax.default_backend() == "cpu" else None
-    if block_size is None or batch <= int(block_size):
+    if block_size is None:
         return None
-    return int(block_size)
+    block_size = int(block_size)
+    n_blocks = -(-batch // block_size)
+    if not auto:
+        return None if n_blocks == 1 else (n_blocks, block_size)
+    width = -(-batch // n_blocks)
+    if batch > STACK_BELOW and checkpoint == "adjoint":
+        width = cache_width(width, itemsize)
+    if n_blocks == 1 and width == batch:
+        return None
+    return n_blocks, width
 
 
 def simulate(
@@ -803,8 +854,13 @@ def simulate(
             unchanged): 10 % fewer flops in the gradient, no change in its time at 16 roads
             (docs/PERFORMANCE.md), hence off by default.
         block_size: roads simulated together; a larger batch runs block after block
-            (``lax.map``), which keeps a block's working set in cache. ``"auto"``:
-            :data:`CPU_BLOCK` on CPU, the whole batch elsewhere; ``None``: the whole batch.
+            (``lax.map``), which keeps a block's working set in cache. ``"auto"``: on CPU
+            as few equal blocks of at most :data:`CPU_BLOCK` roads as cover the batch, and
+            with ``checkpoint="adjoint"`` above ``STACK_BELOW`` roads each block padded
+            where its arrays would alias in the first-level cache (:func:`cache_width`:
+            1 024 float32 roads run as 1 040, the gradient 10-19 % faster); the whole
+            batch elsewhere. An int: blocks of exactly that many roads. ``None``: the
+            whole batch. Padding repeats the last road; its results are dropped.
 
     Forward mode (``jax.jvp``, ``jax.jacfwd``) works where no custom-VJP rule is on the
     path, and JAX refuses it otherwise ("can't apply forward-mode autodiff (jvp) to a
@@ -843,10 +899,10 @@ def simulate(
         raise ValueError(f"checkpoint={checkpoint!r} is not one of {CHECKPOINT_MODES}")
     roads = jnp.asarray(roads)
     batch = roads.shape[0] if roads.ndim == 3 else 0
-    block = _resolve_block(block_size, batch)
-    if block is None:
+    plan = _resolve_block(block_size, batch, roads.dtype.itemsize, checkpoint)
+    if plan is None:
         return _simulate_block(model, vehicle, controller, controller_params, roads, dt, options)
-    n_blocks = -(-batch // block)
+    n_blocks, block = plan
     size = n_blocks * block
 
     def split(x):
@@ -872,7 +928,11 @@ def simulate(
         params = block_params if batch_params else controller_params
         return _simulate_block(model, block_vehicle, controller, params, block_roads, dt, options)
 
-    result = jax.lax.map(one_block, mapped)
+    if n_blocks > 1:
+        result = jax.lax.map(one_block, mapped)
+    else:  # one padded block: no loop around it
+        result = one_block(jax.tree_util.tree_map(lambda x: x[0], mapped))
+        result = jax.tree_util.tree_map(lambda y: y[None], result)
     result = jax.tree_util.tree_map(lambda y: y.reshape((size,) + y.shape[2:])[:batch], result)
 
     # Pytree dicts come back key-sorted: restore the documented order.
