@@ -153,6 +153,13 @@ VEHICLE = front_axle().default_params()
 PARAMS = fuzzy.thesis_params(dtype=jnp.float32)
 
 
+def block_width(n: int) -> int:
+    """The roads one pass of the compiled loop body covers for ``n`` roads: the block width
+    ``simulate``'s ``block_size="auto"`` runs them at (``checkpoint="step"``: unpadded)."""
+    plan = fast.core._resolve_block("auto", n, 4, "step")
+    return n if plan is None else plan[1]
+
+
 def fast_forward(**options):
     trig = options.pop("trig", None)
     model = fast.front_axle() if trig is None else fast.front_axle(trig=trig)
@@ -236,7 +243,7 @@ def main():
                 "fast",
                 fast_forward(),
                 roads_all[:b],
-                flops_batch=min(b, fast.core.CPU_BLOCK),
+                flops_batch=block_width(b),
                 section="forward",
             )
         )

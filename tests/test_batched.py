@@ -290,10 +290,13 @@ def test_wide_batch_gradient_matches_per_road(monkeypatch):
         (fast.front_axle(), True),
     ):
         if padded:
+            if jax.default_backend() != "cpu":  # "auto" pads on CPU only
+                continue
             monkeypatch.setattr(fast.core, "cache_width", lambda width, itemsize: width + 5)
-            if jax.default_backend() == "cpu":  # "auto" pads on CPU only
-                assert fast.core._resolve_block("auto", n, 8, "adjoint") == (1, n + 5)
         loss = fast_loss(model_fast, fast.fuzzy_controller(), tunable, vehicle, DT, spec)
+        # the traced loss runs n + 5 roads exactly where padded
+        widths = str(jax.make_jaxpr(lambda p, loss=loss: loss(p, road_batch))(point))
+        assert (f"[{n + 5}," in widths or f"[{n + 5}]" in widths) == padded
         value, got = jax.jit(jax.value_and_grad(lambda p, loss=loss: loss(p, road_batch)[0]))(point)
         np.testing.assert_allclose(value, ref_value, rtol=1e-9)
         for a, b in zip(
@@ -654,10 +657,24 @@ def test_block_plan_equal_blocks_and_padded_widths():
         assert plan("auto", 8192, 4, "step") == (8, 1024)
         assert plan("auto", 8192, 4, "adjoint") == (8, 1040)
         assert plan("auto", 1500, 4, "step") == (2, 750)
-        assert plan("auto", 64, 4, "adjoint") is None  # the small layout: never padded
+        # the small layout is never padded (64 elements of a hypothetical 64 bytes: 4 KiB)
+        assert plan("auto", 64, 64, "adjoint") is None
+        assert plan("auto", 128, 64, "adjoint") == (1, 129)
         assert plan("auto", 512, 8, "adjoint") == (1, 520)
     else:
         assert plan("auto", 8192, 4, "adjoint") is None
+    vehicle = front_axle().default_params()
+    for block_size in ("auto", 3, None):  # a misshapen batch still gets the shape error
+        with pytest.raises(ValueError, match="roads must have shape"):
+            fast.simulate(
+                fast.front_axle(),
+                vehicle,
+                fast.passive(),
+                (),
+                jnp.zeros((11, 2)),
+                DT,
+                block_size=block_size,
+            )
     zeros = jnp.zeros((2, 11, 2))
     for bad in (0, -4, 2.5, "big", True):
         with pytest.raises(ValueError, match=f"block_size={bad!r} is not allowed"):

@@ -726,22 +726,22 @@ CPU_BLOCK = 1024
 #: every array falls into the same set of a first-level cache indexed by the address
 #: modulo 4 KiB, and the backward's largest kernels, which read 35-44 arrays at once,
 #: presumably evict their own inputs (not measured with cache counters). 1 024 float32
-#: roads padded to 1 040: the tuning gradient 10-19 % faster, its forward no slower; 512
-#: roads (2 KiB arrays) padded to 528 gained about the padding's 3 %, so are not padded;
-#: the closed loop's forward (``checkpoint="step"``) is not faster padded
-#: (docs/PERFORMANCE.md, attempt 93).
+#: roads padded to 1 040: the tuning gradient 10-12 % faster with the RK4 stages stored,
+#: 17-19 % recomputed, its forward no slower; 512 roads (2 KiB arrays) padded to 528: the
+#: gradient ≈ 5 % faster for 3 % more roads, so not padded; the closed loop's forward
+#: (``checkpoint="step"``) is not faster padded (docs/PERFORMANCE.md, attempt 93).
 ALIASED_BYTES = 4096
 #: XLA:CPU's buffer alignment, bytes: the padding adds one such line per array.
 CACHE_LINE = 64
 
 
 def cache_width(width: int, itemsize: int) -> int:
-    """``width`` roads; or, where its ``(width,)`` arrays of ``itemsize``-byte elements,
-    aligned to :data:`CACHE_LINE` bytes, each span a multiple of :data:`ALIASED_BYTES`, as
-    many roads as fill one line more (whole lines: no remainder in the kernels' vector
-    loops; 1 024 float32 roads run as 1 040)."""
+    """The width to run ``width`` roads at: ``width``, unless its ``(width,)`` arrays of
+    ``itemsize``-byte elements, aligned to :data:`CACHE_LINE` bytes, each span a multiple of
+    :data:`ALIASED_BYTES`; then rounded up to whole cache lines plus one (1 024 float32
+    roads run as 1 040; whole lines leave the kernels' vector loops no remainder)."""
     stride = -(-width * itemsize // CACHE_LINE) * CACHE_LINE
-    if stride % ALIASED_BYTES:
+    if width < 1 or stride % ALIASED_BYTES:
         return width
     return (stride + CACHE_LINE) // itemsize
 
@@ -752,7 +752,8 @@ def _resolve_block(block_size, batch: int, itemsize: int, checkpoint) -> tuple[i
     the batch as it is. ``"auto"`` on CPU: as few blocks of at most :data:`CPU_BLOCK` roads
     as cover the batch, of equal width, that width padded by :func:`cache_width` for a
     wide ``checkpoint="adjoint"`` batch; elsewhere the whole batch. An int: blocks of
-    exactly that many roads."""
+    exactly that many roads (a batch of at most that many runs as it is). An empty or
+    misshapen batch (``batch`` 0) runs as it is, for :func:`_simulate_block` to refuse."""
     auto = isinstance(block_size, str) and block_size == "auto"
     valid = block_size is None or (
         isinstance(block_size, (int, np.integer))
@@ -766,7 +767,7 @@ def _resolve_block(block_size, batch: int, itemsize: int, checkpoint) -> tuple[i
         )
     if auto:
         block_size = CPU_BLOCK if jax.default_backend() == "cpu" else None
-    if block_size is None:
+    if block_size is None or batch < 1:
         return None
     block_size = int(block_size)
     n_blocks = -(-batch // block_size)
