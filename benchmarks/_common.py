@@ -96,12 +96,25 @@ def worker(cmd: list[str], env: dict | None = None) -> dict | None:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def setup(argv=None, *, devices: int | None = None) -> dict:
+def exit_on_help(argv, doc: str | None) -> None:
+    """With ``-h`` / ``--help`` in ``argv`` and a ``doc`` (the script's docstring, its usage):
+    print it and exit, before anything runs or writes a results file."""
+    if doc is not None and ("-h" in argv or "--help" in argv):
+        print(doc.strip())
+        raise SystemExit(0)
+
+
+def setup(argv=None, *, devices: int | None = None, doc: str | None = None) -> dict:
     """Parse ``--flag`` / ``--quick`` / ``--cpu-threads N`` / ``--retain-memory`` from
-    ``argv``, set ``XLA_FLAGS``, the allocator and the CPU thread pool (before JAX)."""
+    ``argv``, set ``XLA_FLAGS``, the allocator and the CPU thread pool (before JAX).
+
+    ``doc``: the calling script's docstring, for scripts that read their options by hand
+    (no ``argparse``): ``-h`` / ``--help`` prints it and exits, instead of running the
+    whole benchmark and overwriting its results file."""
     argv = sys.argv[1:] if argv is None else argv
     if _STATE:  # already set up in this process (a benchmark importing another)
         return dict(_STATE)
+    exit_on_help(argv, doc)
     use_flag = "--flag" in argv
     flags = os.environ.get("XLA_FLAGS", "").split()
     if use_flag and FLAG not in flags:

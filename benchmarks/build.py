@@ -29,6 +29,7 @@ from _common import (  # noqa: I001
     against_option,
     checkout_worker,
     commit_of,
+    exit_on_help,
     int_option,
     setup,
     table,
@@ -37,6 +38,7 @@ from _common import (  # noqa: I001
 )
 
 ARGS = sys.argv[1:]
+exit_on_help(ARGS, __doc__)  # before the launcher starts any worker
 WORKER = "--worker" in ARGS
 ROUNDS = int_option(ARGS, "--rounds") or (1 if "--quick" in ARGS else 2)
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
@@ -103,7 +105,7 @@ def _launch() -> int:
 if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
     sys.exit(_launch())
 
-OPTS = setup(ARGS)
+OPTS = setup(ARGS, doc=__doc__)
 
 import numpy as np  # noqa: E402
 from _common import compile_durations, machine, threads_suffix  # noqa: E402

@@ -84,7 +84,7 @@ from _common import pin_to_cpu, setup, threads_suffix  # noqa: E402, I001  (befo
 
 if WORKER is not None:
     pin_to_cpu(WORKER)  # before JAX starts: XLA's CPU pool gets one thread
-OPTS = setup(ARGS, devices=DEVICES)
+OPTS = setup(ARGS, devices=DEVICES, doc=__doc__)
 if PROCESSES:
     import jax
 

@@ -18,7 +18,7 @@ import sys
 
 from _common import setup  # noqa: I001
 
-OPTS = setup(sys.argv[1:])
+OPTS = setup(sys.argv[1:], doc=__doc__)
 
 import closed_loop  # noqa: E402
 import jax  # noqa: E402

@@ -21,9 +21,10 @@ import json
 import sys
 import time
 
-from _common import ROOT, int_option, setup, table, without, worker, write_json  # noqa: I001
+from _common import ROOT, exit_on_help, int_option, setup, table, without, worker, write_json  # noqa: I001
 
 ARGS = sys.argv[1:]
+exit_on_help(ARGS, __doc__)  # before the launcher starts any worker
 WORKER = "--worker" in ARGS
 ROUNDS = int_option(ARGS, "--rounds") or (1 if "--quick" in ARGS else 2)
 MODES = ("per entry", "per controller object")
@@ -83,7 +84,7 @@ def _launch() -> int:
 if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
     sys.exit(_launch())
 
-OPTS = setup(ARGS)
+OPTS = setup(ARGS, doc=__doc__)
 
 from _common import compile_durations, machine, threads_suffix  # noqa: E402
 

@@ -38,6 +38,7 @@ from _common import (  # noqa: I001
     against_option,
     checkout_worker,
     commit_of,
+    exit_on_help,
     int_option,
     setup,
     table,
@@ -46,6 +47,7 @@ from _common import (  # noqa: I001
 )
 
 ARGS = sys.argv[1:]
+exit_on_help(ARGS, __doc__)  # before the launcher starts any worker
 WORKER = "--worker" in ARGS
 ROUNDS = int_option(ARGS, "--rounds") or 1
 if "--xla-flags" in ARGS and ARGS.index("--xla-flags") + 1 >= len(ARGS):
@@ -129,7 +131,7 @@ def _report(variants, results):
 if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
     sys.exit(_launch())
 
-OPTS = setup(ARGS)
+OPTS = setup(ARGS, doc=__doc__)
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
