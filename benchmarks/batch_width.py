@@ -49,10 +49,10 @@ def main():
         raise SystemExit(f"--widths: whole numbers >= 1, comma-separated (got {args.widths!r})")
     if args.copies < 1 or args.calls < 1 or args.duration <= 0:
         raise SystemExit("--copies and --calls: whole numbers >= 1; --duration: seconds > 0")
-    compiled = {}
+    compiled, batches = {}, {width: roads(width, args.duration) for width in widths}
     for copy in range(args.copies):
         for width in widths:
-            batch = roads(width, args.duration)
+            batch = batches[width]
             forward, gradient, raw = programs(
                 "suspjax", batch, store_stages=args.store_stages, loss_options={"block_size": None}
             )
@@ -70,7 +70,7 @@ def main():
         rows.append(
             {
                 "width": width,
-                "array_bytes": width * 4,
+                "array_bytes": width * batches[width].dtype.itemsize,
                 "forward_ns_per_road_step": fwd,
                 "gradient_ns_per_road_step": grad,
                 "ratio": grad / fwd,

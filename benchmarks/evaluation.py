@@ -84,7 +84,7 @@ def _launch() -> int:
 if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
     sys.exit(_launch())
 
-OPTS = setup(ARGS, doc=__doc__)
+OPTS = setup(ARGS)
 
 from _common import compile_durations, machine, threads_suffix  # noqa: E402
 

@@ -107,7 +107,7 @@ def _launch() -> int:
 if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
     sys.exit(_launch())
 
-OPTS = setup(ARGS, doc=__doc__)
+OPTS = setup(ARGS)
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

@@ -678,15 +678,7 @@ def test_block_plan_equal_blocks_and_padded_widths():
     zeros = jnp.zeros((2, 11, 2))
     for bad in (0, -4, 2.5, "big", True):
         with pytest.raises(ValueError, match=f"block_size={bad!r} is not allowed"):
-            fast.simulate(
-                fast.front_axle(),
-                front_axle().default_params(),
-                fast.passive(),
-                (),
-                zeros,
-                DT,
-                block_size=bad,
-            )
+            fast.simulate(fast.front_axle(), vehicle, fast.passive(), (), zeros, DT, block_size=bad)
 
 
 def test_memory_does_not_grow_with_duration():

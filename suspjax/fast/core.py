@@ -727,8 +727,8 @@ CPU_BLOCK = 1024
 #: modulo 4 KiB, and the backward's largest kernels, which read 35-44 arrays at once,
 #: presumably evict their own inputs (not measured with cache counters). 1 024 float32
 #: roads padded to 1 040: the tuning gradient 10-12 % faster with the RK4 stages stored,
-#: 17-19 % recomputed, its forward no slower; 512 roads (2 KiB arrays) padded to 528: the
-#: gradient ≈ 5 % faster for 3 % more roads, so not padded; the closed loop's forward
+#: 17-19 % recomputed, its forward no slower; 512 roads (2 KiB arrays) padded to 528: 2 %
+#: less per road and step for 3 % more roads (run 21), so not padded; the closed loop's forward
 #: (``checkpoint="step"``) is not faster padded (docs/PERFORMANCE.md, attempt 93).
 ALIASED_BYTES = 4096
 #: XLA:CPU's buffer alignment, bytes: the padding adds one such line per array.
