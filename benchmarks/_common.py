@@ -96,25 +96,58 @@ def worker(cmd: list[str], env: dict | None = None) -> dict | None:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def exit_on_help(argv, doc: str | None) -> None:
+#: The options :func:`setup` reads in every benchmark, each with the number of values after it.
+COMMON_OPTIONS = {"--flag": 0, "--quick": 0, "--cpu-threads": 1, "--retain-memory": 0}
+
+
+def check_options(argv, options: dict[str, int]) -> None:
+    """Exit naming the first argument of ``argv`` that is neither one of ``options`` (the
+    script's own, each with the number of values after it) nor of :data:`COMMON_OPTIONS`:
+    a script that reads its options by hand would otherwise ignore a mistyped one and run
+    the benchmark without it (``--retain-memroy``), writing its results file."""
+    allowed = {**COMMON_OPTIONS, **options}
+    i = 0
+    while i < len(argv):
+        if argv[i] not in allowed:
+            print(
+                f"{argv[i]!r}: not an option of this benchmark; its options: "
+                f"{', '.join(sorted(allowed))} (-h: its usage)",
+                file=sys.stderr,
+            )
+            raise SystemExit(2)  # a usage error, as argparse's
+        i += 1 + allowed[argv[i]]
+
+
+def exit_on_help(argv, doc: str | None, options: dict[str, int] | None = None) -> None:
     """With ``-h`` / ``--help`` in ``argv`` and a ``doc`` (the script's docstring, its usage):
-    print it and exit, before anything runs or writes a results file."""
+    print it and exit, before anything runs or writes a results file. With ``options``:
+    then refuse an argument that is not one of them (:func:`check_options`)."""
     if doc is not None and ("-h" in argv or "--help" in argv):
         print(doc.strip())
         raise SystemExit(0)
+    if options is not None:
+        check_options(argv, options)
 
 
-def setup(argv=None, *, devices: int | None = None, doc: str | None = None) -> dict:
+def setup(
+    argv=None,
+    *,
+    devices: int | None = None,
+    doc: str | None = None,
+    options: dict[str, int] | None = None,
+) -> dict:
     """Parse ``--flag`` / ``--quick`` / ``--cpu-threads N`` / ``--retain-memory`` from
     ``argv``, set ``XLA_FLAGS``, the allocator and the CPU thread pool (before JAX).
 
-    ``doc``: the calling script's docstring, for scripts that read their options by hand
-    (no ``argparse``): ``-h`` / ``--help`` prints it and exits, instead of running the
-    whole benchmark and overwriting its results file."""
+    ``doc``, ``options``: for scripts that read their options by hand (no ``argparse``):
+    ``-h`` / ``--help`` prints ``doc`` (the script's docstring) and exits, instead of
+    running the whole benchmark and overwriting its results file; an argument that is not
+    one of ``options`` (the script's own, each with the number of values after it) or of
+    :data:`COMMON_OPTIONS` is refused (:func:`exit_on_help`)."""
     argv = sys.argv[1:] if argv is None else argv
     if _STATE:  # already set up in this process (a benchmark importing another)
         return dict(_STATE)
-    exit_on_help(argv, doc)
+    exit_on_help(argv, doc, options)
     use_flag = "--flag" in argv
     flags = os.environ.get("XLA_FLAGS", "").split()
     if use_flag and FLAG not in flags:

@@ -9,7 +9,7 @@ import sys
 
 from _common import setup  # noqa: I001
 
-OPTS = setup(sys.argv[1:], doc=__doc__)
+OPTS = setup(sys.argv[1:], doc=__doc__, options={})
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

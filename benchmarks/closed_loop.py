@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import sys
 
-from _common import int_option  # noqa: I001  (imports no JAX)
+from _common import exit_on_help, int_option  # noqa: I001  (imports no JAX)
 
 
 def _arg(name: str, minimum: int = 1):
@@ -70,6 +70,8 @@ def run_workers(script: str, argv: list[str], processes: int, timeout_s: float =
 
 
 ARGS = sys.argv[1:]
+OPTIONS = {"--devices": 1, "--processes": 1, "--tag": 1, "--worker": 1, "--port": 1}
+exit_on_help(ARGS, __doc__, OPTIONS)  # before the launcher starts any worker
 DEVICES, PROCESSES, WORKER = _arg("--devices"), _arg("--processes"), _arg("--worker", minimum=0)
 if PROCESSES and (DEVICES or "--cpu-threads" in ARGS):
     sys.exit(
@@ -84,7 +86,7 @@ from _common import pin_to_cpu, setup, threads_suffix  # noqa: E402, I001  (befo
 
 if WORKER is not None:
     pin_to_cpu(WORKER)  # before JAX starts: XLA's CPU pool gets one thread
-OPTS = setup(ARGS, devices=DEVICES, doc=__doc__)
+OPTS = setup(ARGS, devices=DEVICES)
 if PROCESSES:
     import jax
 

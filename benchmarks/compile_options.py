@@ -18,7 +18,7 @@ import sys
 
 from _common import setup  # noqa: I001
 
-OPTS = setup(sys.argv[1:], doc=__doc__)
+OPTS = setup(sys.argv[1:], doc=__doc__, options={"--calls": 1})
 
 import closed_loop  # noqa: E402
 import jax  # noqa: E402

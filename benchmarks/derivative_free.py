@@ -20,7 +20,7 @@ import time
 
 from _common import setup  # noqa: I001
 
-OPTS = setup(sys.argv[1:], doc=__doc__)
+OPTS = setup(sys.argv[1:], doc=__doc__, options={})
 
 import cma  # noqa: E402
 import jax  # noqa: E402

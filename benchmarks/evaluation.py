@@ -24,7 +24,7 @@ import time
 from _common import ROOT, exit_on_help, int_option, setup, table, without, worker, write_json  # noqa: I001
 
 ARGS = sys.argv[1:]
-exit_on_help(ARGS, __doc__)  # before the launcher starts any worker
+exit_on_help(ARGS, __doc__, {"--rounds": 1, "--worker": 1})  # before the launcher starts any worker
 WORKER = "--worker" in ARGS
 ROUNDS = int_option(ARGS, "--rounds") or (1 if "--quick" in ARGS else 2)
 MODES = ("per entry", "per controller object")

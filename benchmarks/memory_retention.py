@@ -28,7 +28,11 @@ import time
 from _common import setup  # noqa: I001
 
 CHILD = "--child" in sys.argv  # the default process of "faults, default"
-OPTS = setup(sys.argv[1:] if CHILD else [*sys.argv[1:], "--retain-memory"], doc=__doc__)
+OPTS = setup(
+    sys.argv[1:] if CHILD else [*sys.argv[1:], "--retain-memory"],
+    doc=__doc__,
+    options={"--calls": 1, "--child": 2},
+)
 
 import json  # noqa: E402
 import subprocess  # noqa: E402
