@@ -118,6 +118,13 @@ def check_options(argv, options: dict[str, int]) -> None:
         i += 1 + allowed[argv[i]]
 
 
+def _split_common(arg: str) -> list[str]:
+    """``["--cpu-threads", "1"]`` for ``"--cpu-threads=1"`` (a common option with a value
+    written as argparse also accepts it), ``[arg]`` otherwise."""
+    name, eq, value = arg.partition("=")
+    return [name, value] if eq and COMMON_OPTIONS.get(name) == 1 else [arg]
+
+
 def exit_on_help(argv, doc: str | None, options: dict[str, int] | None = None) -> None:
     """With ``-h`` / ``--help`` in ``argv`` and a ``doc`` (the script's docstring, its usage):
     print it and exit, before anything runs or writes a results file. With ``options``:
@@ -148,6 +155,8 @@ def setup(
     if _STATE:  # already set up in this process (a benchmark importing another)
         return dict(_STATE)
     exit_on_help(argv, doc, options)
+    # an argparse script accepts "--cpu-threads=1": read it as this function reads options
+    argv = [part for a in argv for part in _split_common(a)]
     use_flag = "--flag" in argv
     flags = os.environ.get("XLA_FLAGS", "").split()
     if use_flag and FLAG not in flags:

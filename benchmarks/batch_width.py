@@ -32,7 +32,7 @@ from gradient_inprocess import programs  # noqa: E402
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--widths", default="1008,1024,1040", help="roads, comma-separated")
     parser.add_argument("--copies", type=int, default=2)
     parser.add_argument("--calls", type=int, default=5)

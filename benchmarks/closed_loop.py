@@ -71,7 +71,8 @@ def run_workers(script: str, argv: list[str], processes: int, timeout_s: float =
 
 ARGS = sys.argv[1:]
 OPTIONS = {"--devices": 1, "--processes": 1, "--tag": 1, "--worker": 1, "--port": 1}
-exit_on_help(ARGS, __doc__, OPTIONS)  # before the launcher starts any worker
+if __name__ == "__main__":  # not with the argv of a benchmark that imports this one
+    exit_on_help(ARGS, __doc__, OPTIONS)  # before the launcher starts any worker
 DEVICES, PROCESSES, WORKER = _arg("--devices"), _arg("--processes"), _arg("--worker", minimum=0)
 if PROCESSES and (DEVICES or "--cpu-threads" in ARGS):
     sys.exit(

@@ -99,7 +99,7 @@ def programs(
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--against", required=True, help="another suspjax checkout")
     parser.add_argument("--roads", type=int, default=1024)
     parser.add_argument("--duration", type=float, default=1.0)

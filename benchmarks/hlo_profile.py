@@ -243,7 +243,7 @@ class Hlo:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--roads", type=int, default=16)
     parser.add_argument("--duration", type=float, default=3.0)
     parser.add_argument("--top", type=int, default=12, help="source lines shown per body")

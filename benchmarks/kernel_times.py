@@ -94,7 +94,7 @@ def traced_kernels(fn, args) -> tuple[collections.Counter, collections.Counter, 
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--roads", type=int, default=1024)
     parser.add_argument("--duration", type=float, default=1.0)
     parser.add_argument("--top", type=int, default=25, help="lines shown per program")

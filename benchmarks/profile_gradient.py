@@ -53,7 +53,7 @@ def shares(data: Path, sort: str) -> list[tuple[float, str]]:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--roads", type=int, default=1024)
     parser.add_argument("--duration", type=float, default=1.0)
     parser.add_argument("--seconds", type=float, default=8.0)

@@ -273,7 +273,8 @@ def main():
 
     parser = argparse.ArgumentParser(
         description="Run every benchmark (each in its own process; writes "
-        "benchmarks/results/*.json) and print/write the summary table (summary.md)."
+        "benchmarks/results/*.json) and print/write the summary table (summary.md).",
+        allow_abbrev=False,
     )
     parser.add_argument("--quick", action="store_true", help="shorter runs, fewer repeats")
     parser.add_argument(

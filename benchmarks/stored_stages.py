@@ -32,7 +32,7 @@ VARIANTS = {"recomputed": False, "stored": True}
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--roads", default="256,1024", help="batch sizes, comma-separated")
     parser.add_argument("--duration", type=float, default=1.0)
     parser.add_argument("--calls", type=int, default=9)

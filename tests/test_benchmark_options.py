@@ -1,9 +1,11 @@
-"""The benchmarks that read their options by hand refuse one they do not know.
+"""The benchmarks that read their options by hand refuse one they do not know, and accept
+every one they document.
 
 A mistyped option (``--retain-memroy``) used to be ignored: the benchmark ran without it
 and overwrote its results file. The scripts are not part of the package, so they are run
-as a user runs them (a subprocess; the refusal comes before JAX is imported) and their
-shared helper is loaded from its file.
+as a user runs them, in a subprocess whose imports of JAX and suspjax fail: an invocation
+the option check accepts stops at that import (nothing runs, even if the check regressed),
+one it refuses exits 2 before it.
 """
 
 from __future__ import annotations
@@ -17,6 +19,29 @@ import pytest
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
+# Runs a benchmark as __main__ with JAX and suspjax unimportable.
+_BLOCKED = """
+import importlib.abc, runpy, sys
+class Blocked(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("jax", "jaxlib", "suspjax"):
+            raise ImportError("blocked by the test: " + name)
+sys.meta_path.insert(0, Blocked())
+sys.argv = sys.argv[1:]
+sys.path.insert(0, sys.argv[0].rsplit("/", 1)[0])
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def _run(script: str, *argv: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-c", _BLOCKED, str(BENCHMARKS / script), *argv],
+        capture_output=True,
+        text=True,
+        cwd=BENCHMARKS,
+        timeout=60,
+    )
+
 
 @pytest.fixture(scope="module")
 def common():
@@ -28,17 +53,41 @@ def common():
 
 @pytest.mark.parametrize("script", ["gradient.py", "closed_loop.py", "gradient_scaling.py"])
 def test_a_mistyped_option_is_refused_by_name(script):
-    out = subprocess.run(
-        [sys.executable, str(BENCHMARKS / script), "--cpu-threads", "1", "--retain-memroy"],
-        capture_output=True,
-        text=True,
-        cwd=BENCHMARKS,
-        timeout=120,
-    )
-    assert out.returncode == 2
+    out = _run(script, "--cpu-threads", "1", "--retain-memroy")
+    assert out.returncode == 2, out.stderr[-2000:]
     assert "'--retain-memroy': not an option of this benchmark" in out.stderr
     assert "--retain-memory" in out.stderr  # the allowed ones are listed
     assert not out.stdout  # nothing ran
+
+
+# Each script's documented options, and what its launcher passes to its workers.
+ACCEPTED = [
+    ("ceiling.py", "--quick", "--flag"),
+    ("derivative_free.py", "--quick", "--flag"),
+    ("gradient.py", "--quick", "--flag", "--cpu-threads", "1"),
+    ("peers.py", "--quick", "--flag"),
+    ("tuning.py", "--quick", "--flag"),
+    ("store_or_recompute.py", "--cpu-threads", "1", "--quick"),
+    # imports closed_loop.py (no --cpu-threads: setup would stop at suspjax.runtime first)
+    ("compile_options.py", "--quick", "--calls", "3"),
+    ("memory_retention.py", "--quick", "--calls", "9", "--cpu-threads", "1"),
+    ("memory_retention.py", "--child", "1024", "1.0", "--cpu-threads", "1"),
+    ("closed_loop.py", "--quick", "--flag", "--devices", "2", "--cpu-threads", "1", "--tag", "x"),
+    ("closed_loop.py", "--quick", "--processes", "2", "--worker", "0", "--port", "1234"),
+    ("build.py", "--quick", "--cpu-threads", "1", "--worker", "configs/front_axle.yaml"),
+    ("evaluation.py", "--quick", "--cpu-threads", "1", "--worker", "per entry"),
+    ("gradient_scaling.py", "--quick", "--cpu-threads", "1", "--worker"),
+    ("tuning_compile.py", "--quick", "--cpu-threads", "1", "--worker"),
+]
+
+
+@pytest.mark.parametrize("invocation", ACCEPTED, ids=lambda inv: " ".join(inv))
+def test_documented_options_are_accepted(invocation):
+    out = _run(*invocation)
+    # past the check: stopped at the first blocked import (or a benchmark extra not installed)
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert "blocked by the test" in out.stderr or "No module named" in out.stderr
+    assert "not an option" not in out.stderr
 
 
 def test_options_and_their_values_are_read_in_order(common, capsys):
@@ -46,11 +95,7 @@ def test_options_and_their_values_are_read_in_order(common, capsys):
     # the options' values are skipped, whatever they look like (--xla-flags "--xla_...")
     check(
         ["--xla-flags", "--xla_cpu_x=true", "--rounds", "2", "--worker"],
-        {
-            "--xla-flags": 1,
-            "--rounds": 1,
-            "--worker": 0,
-        },
+        {"--xla-flags": 1, "--rounds": 1, "--worker": 0},
     )
     check(["--child", "1024", "5.0", "--calls", "3", "--quick"], {"--child": 2, "--calls": 1})
     check([], {})
@@ -58,8 +103,15 @@ def test_options_and_their_values_are_read_in_order(common, capsys):
         (["--rounds", "2", "3"], {"--rounds": 1}, "'3'"),  # a stray value
         (["--worker", "x"], {"--worker": 0}, "'x'"),
         (["--quick", "-q"], {}, "'-q'"),
+        (["--cpu-threads=1"], {}, "'--cpu-threads=1'"),
     ):
         with pytest.raises(SystemExit) as stop:
             check(argv, options)
         assert stop.value.code == 2, bad
         assert capsys.readouterr().err.startswith(f"{bad}: not an option"), bad
+
+
+def test_a_common_option_written_with_equals_is_read(common):
+    assert common._split_common("--cpu-threads=2") == ["--cpu-threads", "2"]
+    assert common._split_common("--retain-memory") == ["--retain-memory"]
+    assert common._split_common("--widths=1,2") == ["--widths=1,2"]  # not a common option
