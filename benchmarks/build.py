@@ -38,9 +38,8 @@ from _common import (  # noqa: I001
 )
 
 ARGS = sys.argv[1:]
-exit_on_help(
-    ARGS, __doc__, {"--rounds": 1, "--against": 1, "--worker": 1}
-)  # before the launcher starts any worker
+# before the launcher starts any worker
+exit_on_help(ARGS, __doc__, {"--rounds": 1, "--against": 1, "--worker": 1})
 WORKER = "--worker" in ARGS
 ROUNDS = int_option(ARGS, "--rounds") or (1 if "--quick" in ARGS else 2)
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))

@@ -47,9 +47,8 @@ from _common import (  # noqa: I001
 )
 
 ARGS = sys.argv[1:]
-exit_on_help(
-    ARGS, __doc__, {"--rounds": 1, "--xla-flags": 1, "--against": 1, "--worker": 0}
-)  # before the launcher starts any worker
+# before the launcher starts any worker
+exit_on_help(ARGS, __doc__, {"--rounds": 1, "--xla-flags": 1, "--against": 1, "--worker": 0})
 WORKER = "--worker" in ARGS
 ROUNDS = int_option(ARGS, "--rounds") or 1
 if "--xla-flags" in ARGS and ARGS.index("--xla-flags") + 1 >= len(ARGS):

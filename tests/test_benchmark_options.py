@@ -21,14 +21,14 @@ BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
 # Runs a benchmark as __main__ with JAX and suspjax unimportable.
 _BLOCKED = """
-import importlib.abc, runpy, sys
+import importlib.abc, os, runpy, sys
 class Blocked(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
         if name.split(".")[0] in ("jax", "jaxlib", "suspjax"):
             raise ImportError("blocked by the test: " + name)
 sys.meta_path.insert(0, Blocked())
 sys.argv = sys.argv[1:]
-sys.path.insert(0, sys.argv[0].rsplit("/", 1)[0])
+sys.path.insert(0, os.path.dirname(sys.argv[0]))
 runpy.run_path(sys.argv[0], run_name="__main__")
 """
 
