@@ -54,7 +54,10 @@ def main():
         for width in widths:
             batch = batches[width]
             forward, gradient, raw = programs(
-                "suspjax", batch, store_stages=args.store_stages, loss_options={"block_size": None}
+                "suspjax",
+                batch,
+                store_stages=True if args.store_stages else None,
+                loss_options={"block_size": None},
             )
             compiled[width, copy, "forward"] = forward, (raw, batch)
             compiled[width, copy, "gradient"] = gradient, (raw, batch)

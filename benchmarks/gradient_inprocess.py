@@ -65,14 +65,15 @@ def programs(
     package: str,
     batch,
     compiler_options: dict | None = None,
-    store_stages: bool = False,
+    store_stages: bool | str | None = None,
     loss_options: dict | None = None,
 ):
     """The compiled forward and value-and-gradient of ``package``'s tuning loss (the one
     ``gradient.py`` and ``gradient_scaling.py`` time), and its raw parameters;
     ``compiler_options`` as ``jax.jit``'s; ``store_stages`` as ``fast.front_axle``'s (a
-    checkout at 3460222 or later); ``loss_options`` go to ``fast.make_loss`` (and so to
-    ``fast.simulate``: e.g. ``{"block_size": None}``)."""
+    checkout at 3460222 or later; ``None``: the model's default, not passed);
+    ``loss_options`` go to ``fast.make_loss`` (and so to ``fast.simulate``: e.g.
+    ``{"block_size": None}``)."""
     pkg = importlib.import_module(package)
     fast = importlib.import_module(f"{package}.fast")
     fuzzy = importlib.import_module(f"{package}.controllers.fuzzy")
@@ -85,7 +86,10 @@ def programs(
     )
     vehicle = pkg.front_axle().default_params()
     # the keyword only when asked for: an --against checkout older than 3460222 lacks it
-    model = fast.front_axle(store_stages=True) if store_stages else fast.front_axle()
+    if store_stages is None:
+        model = fast.front_axle()
+    else:
+        model = fast.front_axle(store_stages=store_stages)
     loss = fast.make_loss(
         model, fast.fuzzy_controller(), tunable, vehicle, DT, spec, **(loss_options or {})
     )
@@ -98,22 +102,60 @@ def programs(
     return forward, gradient, raw
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
-    parser.add_argument("--against", required=True, help="another suspjax checkout")
+def loss_arguments(parser: argparse.ArgumentParser, store_help: str) -> None:
+    """The options of the scripts that time this tuning loss in one process (this one and
+    ``loss_options.py``)."""
     parser.add_argument("--roads", type=int, default=1024)
     parser.add_argument("--duration", type=float, default=1.0)
     parser.add_argument("--calls", type=int, default=11)
     parser.add_argument("--cpu-threads", default=None)
     parser.add_argument("--retain-memory", action="store_true", help="as the other benchmarks")
     parser.add_argument("--flag", action="store_true", help="as the other benchmarks")
-    parser.add_argument(
-        "--store-stages", action="store_true", help="fast.front_axle(store_stages=True), both"
-    )
+    parser.add_argument("--store-stages", action="store_true", help=store_help)
+
+
+def check_loss_arguments(parser: argparse.ArgumentParser, args) -> None:
+    """:func:`loss_arguments`' values, refused by name where they cannot run."""
+    if args.roads < 1 or args.duration <= 0 or args.calls < 1:
+        parser.error("--roads and --calls: whole numbers >= 1; --duration: seconds > 0")
+    if args.duration <= SPEC.skip:
+        parser.error(f"--duration {args.duration}: must exceed the cost's skip, {SPEC.skip} s")
+
+
+#: The table columns of :func:`timing_row` (the sums after a script's own columns).
+TIMING_COLUMNS = [
+    ("B", "B"),
+    ("duration_s", "road s"),
+    ("forward_cpu_s", "forward s"),
+    ("gradient_cpu_s", "gradient s"),
+    ("ratio", "grad / forward"),
+]
+SUMS = [("loss", "loss"), ("gradient_abs_sum", "Σ|gradient|")]
+
+
+def timing_row(args, best: dict, outputs: dict, key) -> dict:
+    """One program pair's row: the options, ``alternate``'s fastest forward and gradient
+    of ``key``, their ratio, and the loss and Σ|gradient| (equal where a change is exact)."""
+    value, grad = outputs[key, "gradient"]
+    return {
+        "B": args.roads,
+        "duration_s": args.duration,
+        "store_stages": args.store_stages,
+        "forward_cpu_s": best[key, "forward"],
+        "gradient_cpu_s": best[key, "gradient"],
+        "ratio": best[key, "gradient"] / best[key, "forward"],
+        "loss": f"{float(value):.7g}",
+        "gradient_abs_sum": f"{abs_sum(grad):.7g}",
+    }
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
+    parser.add_argument("--against", required=True, help="another suspjax checkout")
+    loss_arguments(parser, "fast.front_axle(store_stages=True), both")
     args = parser.parse_args()
     against = against_option(sys.argv)
-    if args.roads < 1 or args.duration <= 0 or args.calls < 1:
-        raise SystemExit("--roads and --calls: whole numbers >= 1; --duration: seconds > 0")
+    check_loss_arguments(parser, args)
     batch = roads(args.roads, args.duration)
     folder = tempfile.mkdtemp(prefix="suspjax_against_")
     try:
@@ -122,45 +164,24 @@ def main():
         labels = {"this checkout": "suspjax", other: renamed_copy(against, folder)}
         compiled = {}
         for label, package in labels.items():
-            forward, gradient, raw = programs(package, batch, store_stages=args.store_stages)
+            forward, gradient, raw = programs(
+                package, batch, store_stages=True if args.store_stages else None
+            )
             compiled[label, "forward"] = forward, (raw, batch)
             compiled[label, "gradient"] = gradient, (raw, batch)
         best, outputs = alternate(compiled, args.calls, clock=time.process_time)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-    rows = []
-    for label in labels:
-        value, grad = outputs[label, "gradient"]
-        rows.append(
-            {
-                "suspjax": label,
-                "B": args.roads,
-                "duration_s": args.duration,
-                "store_stages": args.store_stages,
-                "forward_cpu_s": best[label, "forward"],
-                "gradient_cpu_s": best[label, "gradient"],
-                "ratio": best[label, "gradient"] / best[label, "forward"],
-                "gradient_over_against": best[label, "gradient"] / best[other, "gradient"],
-                "loss": f"{float(value):.7g}",
-                "gradient_abs_sum": f"{abs_sum(grad):.7g}",
-            }
-        )
-    print(
-        table(
-            rows,
-            [
-                ("suspjax", "suspjax"),
-                ("B", "B"),
-                ("duration_s", "road s"),
-                ("forward_cpu_s", "forward s"),
-                ("gradient_cpu_s", "gradient s"),
-                ("ratio", "grad / forward"),
-                ("gradient_over_against", "gradient / other's"),
-                ("loss", "loss"),
-                ("gradient_abs_sum", "Σ|gradient|"),
-            ],
-        )
-    )
+    rows = [
+        {
+            "suspjax": label,
+            **timing_row(args, best, outputs, label),
+            "gradient_over_against": best[label, "gradient"] / best[other, "gradient"],
+        }
+        for label in labels
+    ]
+    columns = [("suspjax", "suspjax"), *TIMING_COLUMNS]
+    print(table(rows, columns + [("gradient_over_against", "gradient / other's"), *SUMS]))
     write_json(
         "gradient_inprocess" + threads_suffix() + ("_stored" if args.store_stages else ""),
         {"machine": machine(), "calls": args.calls, "against": against, "rows": rows},

@@ -113,7 +113,7 @@ def main():
         "suspjax",
         batch,
         compiler_options={"xla_cpu_enable_xprof_traceme": True},
-        store_stages=args.store_stages,
+        store_stages=True if args.store_stages else None,
     )
     compiled = {"forward": (forward, (raw, batch)), "gradient": (gradient, (raw, batch))}
     fastest, _ = alternate(compiled, args.calls)  # untraced, wall time

@@ -1,12 +1,13 @@
 """The tuning gradient with the RK4 stages' values stored (``fast.front_axle(store_stages=True)``)
-against recomputed (the default), in one process.
+against recomputed (``store_stages=False``), in one process.
 
 Compiles the forward and value-and-gradient of ``gradient.py``'s tuning loss (the thesis
 FLC on the front axle, every group free) both ways at each batch, alternates their calls
 (``_common.alternate``, minimum process CPU time over ``--calls``) and prints each
 gradient over its own forward and over the default's forward, the stored gradient over the
 default one, XLA's temporaries and the loss and gradient sums (equal: the change is exact).
-``store_stages`` only acts on batches wider than ``STACK_BELOW`` (64) roads; its stored
+The default (``"auto"``) stores them at batches of at most ``STACK_BELOW`` (64) roads and
+recomputes them above (attempt 101), so there the default is the recomputed row; the stored
 values are 64 B per road and step, which glibc maps afresh at every call unless freed memory
 is kept (``--retain-memory``, docs/PERFORMANCE.md attempts 84, 86).
 

@@ -227,16 +227,24 @@ def test_tuning_gradient_matches_per_road():
         checkpoint="step",
     )
     (v_adj, _), g_adj = jax.jit(jax.value_and_grad(adjoint_loss, has_aux=True))(point, road_batch)
+    # the default stores the RK4 stages' values at this small batch (store_stages="auto",
+    # attempt 101); this one recomputes them in the backward
+    recompute_loss = fast_loss(
+        fast.front_axle(store_stages=False), fast.fuzzy_controller(), tunable, vehicle, DT, spec
+    )
+    (v_rec, _), g_rec = jax.jit(jax.value_and_grad(recompute_loss, has_aux=True))(point, road_batch)
     np.testing.assert_allclose(v_new, v_ref, rtol=1e-10)
     np.testing.assert_allclose(v_adj, v_ref, rtol=1e-10)
-    for a, c, b in zip(
+    np.testing.assert_allclose(v_rec, v_ref, rtol=1e-10)
+    for a, c, r, b in zip(
         jax.tree_util.tree_leaves(g_new),
         jax.tree_util.tree_leaves(g_adj),
+        jax.tree_util.tree_leaves(g_rec),
         jax.tree_util.tree_leaves(g_ref),
         strict=True,
     ):
-        np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-9 * float(np.max(np.abs(b))))
-        np.testing.assert_allclose(c, b, rtol=1e-7, atol=1e-9 * float(np.max(np.abs(b))))
+        for x in (a, c, r):
+            np.testing.assert_allclose(x, b, rtol=1e-7, atol=1e-9 * float(np.max(np.abs(b))))
     direction = jax.tree_util.tree_unflatten(
         treedef, [jax.random.normal(k, x.shape) for x, k in zip(leaves, keys[::-1], strict=True)]
     )
@@ -309,7 +317,8 @@ def test_stored_stages_with_a_tuned_vehicle():
     """``front_axle(store_stages=True)`` on a wide batch: the forward stores 16 stage values
     per road and step (sin φ, cos φ, v_φ and the roll moment of each RK4 stage) on top of
     the carry, and the gradient with respect to the vehicle's own rates, which the re-run
-    still needs the stages' primal values for, equals the per-road tuner's."""
+    still needs the stages' primal values for, equals the per-road tuner's. The default
+    (``"auto"``) stores them at small batches only, and only where the options allow."""
     vehicle = front_axle().default_params()
     batch = 2 * STACK_BELOW
     tunable = passive_tunable(("spring_stiffness", "damping"))
@@ -327,6 +336,22 @@ def test_stored_stages_with_a_tuned_vehicle():
 
     extra = per_step(fast.front_axle(store_stages=True)) - per_step(fast.front_axle())
     assert 0.98 * 16 * batch * 4 <= extra <= 1.02 * 16 * batch * 4
+
+    def stage_buffer(model_fast, width, n_steps=300):
+        # the adjoint's (n_steps, 4, width) buffer per RK4 stage, in the traced gradient
+        r = jax.ShapeDtypeStruct((width, 2 * n_steps + 1, 2), jnp.float32)
+        loss = fast_loss(model_fast, fast.passive(), tunable, vehicle, DT, SPEC)
+        traced = str(jax.make_jaxpr(jax.grad(lambda p, r: loss(p, r)[0]))(point, r))
+        return traced.count(f"f32[{n_steps},4,{width}]")
+
+    # "auto" (the default) stores them at a small batch too (attempt 101); at the wide one
+    # it stores nothing: `extra` above is all of True's 16 floats
+    assert stage_buffer(fast.front_axle(), 16) > 0
+    assert stage_buffer(fast.front_axle(store_stages=False), 16) == 0
+    # "auto" under options store_stages=True refuses: nothing stored, nothing refused
+    assert fast.front_axle(linear=True).stage_values is None
+    assert fast.front_axle(adjoint=True).stage_values is None
+    assert fast.front_axle(trig="increment").stage_values is None
 
     road_batch = _roads(2, duration=0.3)
     road_batch = jnp.concatenate([road_batch] * (STACK_BELOW // 4 + 1))[: STACK_BELOW + 2]
@@ -807,6 +832,9 @@ def test_bad_arguments_are_refused():
     for option, match in (
         ({"outputs": ("nope",)}, "unknown output"),
         ({"checkpoint": "steps"}, "checkpoint='steps' is not one of"),
+        # chunk=0 / -3 ran as 1, 2.5 as 2; unroll=0 compiled without end
+        *(({"chunk": bad}, rf"chunk={bad!r}: must be a whole number") for bad in (0, -3, 2.5)),
+        *(({"unroll": bad}, rf"unroll={bad!r}: must be a whole number") for bad in (0, -1, True)),
     ):
         with pytest.raises(ValueError, match=match):
             fast.simulate(fast.front_axle(), vehicle, fast.passive(), (), zeros, DT, **option)
@@ -816,6 +844,9 @@ def test_bad_arguments_are_refused():
         fast.front_axle(store_stages=True, trig="increment")
     with pytest.raises(ValueError, match="exclude each other"):
         fast.front_axle(store_stages=True, adjoint=True)
+    for bad in ("always", 1):
+        with pytest.raises(ValueError, match=f"store_stages={bad!r} is not one of"):
+            fast.front_axle(store_stages=bad)
     # the plant's hand-derived adjoint holds the vehicle fixed: tuning it is refused
     tunable = passive_tunable(("spring_stiffness",))
     loss = fast_loss(fast.front_axle(adjoint=True), fast.passive(), tunable, vehicle, DT, SPEC)

@@ -326,6 +326,13 @@ def _forward_fence_jvp(primals, tangents):
 CHECKPOINT_MODES = ("step", "chunk", "both", None, "adjoint")
 
 
+def _check_count(name: str, value) -> None:
+    """``chunk`` / ``unroll``: a whole number of steps >= 1. Before, ``chunk=0`` or ``-3``
+    ran silently as 1 (the loop 3x slower) and ``unroll=0`` compiled without end."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}={value!r}: must be a whole number of steps >= 1")
+
+
 def _skip_steps(skip, dt, n_steps, what):
     k0 = int(round(float(skip) / float(dt)))
     if k0 < 0 or k0 >= n_steps:
@@ -476,9 +483,15 @@ def _simulate_block(
     if per_road:
         params_roads = controller.prepared_roads(controller_params, batch)
 
-    # The model's stage values (front_axle(store_stages=True)) stored by the wide adjoint's
-    # forward and read back by its re-run instead of recomputing the RK4 stages (attempt 86).
-    store_stages = model.stage_values is not None and per_road and model.step is None
+    # The model's stage values (fast.front_axle's store_stages) stored by the adjoint's
+    # forward and read back by its re-run instead of recomputing the RK4 stages: wide
+    # batches where the model asks (attempt 86), small ones always (attempt 101: ≤ 4 KiB
+    # per step, the recompute's kernels gone from the launch-bound backward).
+    store_stages = (
+        model.stage_values is not None
+        and model.step is None
+        and ((per_road and model.store_wide_stages) or (small and checkpoint == "adjoint"))
+    )
 
     def step(carry, xs, recompute=False, saved_wk_out=None, emit_wk_out=False):
         # recompute: the step as the backward pass of checkpoint="adjoint" re-runs it (the
@@ -896,6 +909,8 @@ def simulate(
         stack_corners,
     )
     check_stack(stack_corners)
+    _check_count("chunk", chunk)
+    _check_count("unroll", unroll)
     if checkpoint not in CHECKPOINT_MODES:
         raise ValueError(f"checkpoint={checkpoint!r} is not one of {CHECKPOINT_MODES}")
     roads = jnp.asarray(roads)

@@ -78,9 +78,13 @@ class FastModel(NamedTuple):
             ``one``: the runtime 1 of the fences, or ``None``), or ``None`` (the core then
             uses :func:`rk4` and autodiff).
         stage_values: ``(params, state, command, road, fence, aux) -> (d state/dt,
-            StageValues)``, or ``None``: where given, the wide adjoint stores each RK4
-            stage's :class:`StageValues` in the forward and its re-run passes them back as
-            ``derivative``'s and ``signals``' ``aux``, so the stages are not recomputed.
+            StageValues)``, or ``None``: where given, the adjoint (``checkpoint="adjoint"``)
+            of a batch of at most :data:`~suspjax.fast.controllers.STACK_BELOW` roads
+            stores each RK4 stage's :class:`StageValues` in the forward and its re-run
+            passes them back as ``derivative``'s and ``signals``' ``aux``, so the stages
+            are not recomputed; wider batches too where ``store_wide_stages``.
+        store_wide_stages: also store them for batches wider than ``STACK_BELOW`` roads
+            (``front_axle(store_stages=True)``: 16 floats per road and step).
     """
 
     name: str
@@ -93,6 +97,7 @@ class FastModel(NamedTuple):
     prepare: Callable
     step: Callable | None = None
     stage_values: Callable | None = None
+    store_wide_stages: bool = False
 
     @property
     def n_corners(self) -> int:
@@ -141,7 +146,7 @@ def front_axle(
     actuator_lag: bool = False,
     trig: str = "poly",
     adjoint: bool = False,
-    store_stages: bool = False,
+    store_stages: bool | str = "auto",
 ) -> FastModel:
     """The batched front axle (SPEC §3.2), the options of :func:`suspjax.front_axle`.
 
@@ -160,24 +165,32 @@ def front_axle(
             for the default options (nonlinear, no lift-off, limit or lag, ``trig="poly"``
             or ``"xla"``) and with the vehicle's parameters held fixed (not tuned).
         store_stages: the gradient's forward stores each RK4 stage's ``sin φ``, ``cos φ``,
-            ``v_φ`` and roll moment (16 floats per road and step, 64 KiB per step at 1 024
-            roads), and the backward reads them instead of recomputing the four stages
-            (docs/PERFORMANCE.md, attempt 86: the 1 024-road tuning gradient ≈ 15 % faster
-            with :func:`suspjax.runtime.retain_freed_memory`, ≈ 4 % without it). Only for
-            ``checkpoint="adjoint"`` batches wider than
-            :data:`~suspjax.fast.controllers.STACK_BELOW` roads (elsewhere nothing
-            changes); the same options as ``adjoint``, tuned vehicles included; exact.
+            ``v_φ`` and roll moment (16 floats per road and step), and the backward reads
+            them instead of recomputing the four stages; ``checkpoint="adjoint"`` only
+            (elsewhere nothing changes), the same options as ``adjoint``, tuned vehicles
+            included; exact. ``True``: at every batch (64 KiB per step at 1 024 roads;
+            docs/PERFORMANCE.md, attempt 86: the 1 024-road tuning gradient ≈ 15 % faster
+            with :func:`suspjax.runtime.retain_freed_memory`, ≈ 4 % without it).
+            ``"auto"`` (default): at batches of at most
+            :data:`~suspjax.fast.controllers.STACK_BELOW` roads, where it costs ≤ 4 KiB
+            per step (attempt 101: the 16- and 64-road tuning gradients 3-6 % and ≈ 10 %
+            faster), and only where the options allow it. ``False``: never.
     """
     _check_options(force_limit, trig)
-    for name, on in (("adjoint", adjoint), ("store_stages", store_stages)):
-        if on and (linear or tire_liftoff or force_limit or actuator_lag or trig == "increment"):
+    if not (store_stages is True or store_stages is False or store_stages == "auto"):
+        raise ValueError(f"store_stages={store_stages!r} is not one of True, False, 'auto'")
+    general = linear or tire_liftoff or force_limit or actuator_lag or trig == "increment"
+    for name, on in (("adjoint", adjoint), ("store_stages", store_stages is True)):
+        if on and general:
             raise ValueError(
                 f"{name}=True supports only the default front axle (linear=False, "
                 "tire_liftoff=False, force_limit=None, actuator_lag=False, trig 'poly' or "
                 "'xla')"
             )
-    if adjoint and store_stages:
+    if adjoint and store_stages is True:
         raise ValueError("adjoint=True and store_stages=True exclude each other: pick one")
+    # "auto": where the options allow it (the hand-derived adjoint has no stages to store)
+    stored = store_stages is True or (store_stages == "auto" and not general and not adjoint)
 
     def static_tire_load(p):
         track = p.half_track_left + p.half_track_right
@@ -316,7 +329,8 @@ def front_axle(
         static_tire_load,
         prepare,
         _adjoint_step(rhs) if adjoint else None,
-        stage_values if store_stages else None,
+        stage_values if stored else None,
+        store_stages is True,
     )
 
 
