@@ -82,7 +82,8 @@ def losses(kind, **options):
             fast.front_axle(
                 trig=options.pop("trig", "poly"),
                 adjoint=options.pop("adjoint", False),
-                store_stages=options.pop("store_stages", False),
+                # the model's default (attempt 101: stored at small adjoint batches)
+                store_stages=options.pop("store_stages", "auto"),
             ),
             controller,
             TUNABLE,

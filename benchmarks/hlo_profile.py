@@ -271,7 +271,7 @@ def main():
         "fast",
         pack_params=not args.split,
         checkpoint=None if args.checkpoint == "none" else args.checkpoint,
-        store_stages=args.store_stages,
+        store_stages=True if args.store_stages else "auto",
     )
     raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
     programs = {
