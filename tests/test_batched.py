@@ -832,7 +832,7 @@ def test_bad_arguments_are_refused():
     for option, match in (
         ({"outputs": ("nope",)}, "unknown output"),
         ({"checkpoint": "steps"}, "checkpoint='steps' is not one of"),
-        # chunk=0 / -3 ran as 1, 2.5 as 2; unroll=0 compiled without end
+        # chunk=0 / -3 ran as 1, 2.5 as 2; unroll=0 did not finish compiling
         *(({"chunk": bad}, rf"chunk={bad!r}: must be a whole number") for bad in (0, -3, 2.5)),
         *(({"unroll": bad}, rf"unroll={bad!r}: must be a whole number") for bad in (0, -1, True)),
     ):

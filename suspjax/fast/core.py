@@ -328,7 +328,7 @@ CHECKPOINT_MODES = ("step", "chunk", "both", None, "adjoint")
 
 def _check_count(name: str, value) -> None:
     """``chunk`` / ``unroll``: a whole number of steps >= 1. Before, ``chunk=0`` or ``-3``
-    ran silently as 1 (the loop 3x slower) and ``unroll=0`` compiled without end."""
+    ran silently as chunks of one step and ``unroll=0`` did not finish compiling."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ValueError(f"{name}={value!r}: must be a whole number of steps >= 1")
 

@@ -173,7 +173,7 @@ def front_axle(
             with :func:`suspjax.runtime.retain_freed_memory`, ≈ 4 % without it).
             ``"auto"`` (default): at batches of at most
             :data:`~suspjax.fast.controllers.STACK_BELOW` roads, where it costs ≤ 4 KiB
-            per step (attempt 101: the 16- and 64-road tuning gradients 3-6 % and ≈ 10 %
+            per step (attempt 101: the 16- and 64-road tuning gradients ≈ 6 % and ≈ 10 %
             faster), and only where the options allow it. ``False``: never.
     """
     _check_options(force_limit, trig)
