@@ -19,7 +19,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results"
+#: The environment variable naming the folder the JSON results go to (``run_all.py
+#: --results DIR`` sets it for its jobs: a whole run in a folder of its own, and the files
+#: earlier runs left in ``benchmarks/results`` as they were).
+RESULTS_ENV = "SUSPJAX_BENCHMARK_RESULTS"
+RESULTS = Path(os.environ.get(RESULTS_ENV) or ROOT / "benchmarks" / "results").resolve()
 FLAG = "--xla_cpu_use_fusion_emitters=false"
 _STATE: dict = {}
 

@@ -1,6 +1,7 @@
 """Run every benchmark (each in its own process) and print the summary table.
 
     python benchmarks/run_all.py [--quick]      # writes benchmarks/results/*.json, summary.md
+    python benchmarks/run_all.py --results benchmarks/results/run24   # a run of its own
 
 Each script can also be run alone (see its docstring). On a shared machine read the
 road-steps per CPU-second columns and the ratios (measured within one process); wall-clock
@@ -10,13 +11,15 @@ rates stretch with the other processes' load.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from _common import RESULTS, RESULTS_ENV
+
 HERE = Path(__file__).resolve().parent
-RESULTS = HERE / "results"
 
 JOBS = [
     ("ceiling.py", []),
@@ -269,6 +272,7 @@ def summary() -> str:
 
 
 def main():
+    global RESULTS
     import argparse
 
     parser = argparse.ArgumentParser(
@@ -280,14 +284,28 @@ def main():
     parser.add_argument(
         "--summary", action="store_true", help="only rebuild summary.md from the JSON files"
     )
+    parser.add_argument(
+        "--results",
+        metavar="DIR",
+        help=f"the folder for every job's JSON file and summary.md (default: ${RESULTS_ENV} "
+        f"if set, else benchmarks/results; now {RESULTS}): a run of its own, leaving the "
+        "files of earlier runs as they are",
+    )
     args = parser.parse_args()
+    if args.results is not None:
+        RESULTS = Path(args.results).resolve()
+        if RESULTS.exists() and not RESULTS.is_dir():
+            parser.error(f"--results {args.results}: exists and is not a folder")
     quick = args.quick
     if not args.summary:
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        env = dict(os.environ, **{RESULTS_ENV: str(RESULTS)})
+        print(f"results: {RESULTS}", flush=True)
         for script, args in JOBS:
             cmd = [sys.executable, str(HERE / script), *args, *(["--quick"] if quick else [])]
             t0 = time.perf_counter()
             print(f"== {script} {' '.join(args)}", flush=True)
-            done = subprocess.run(cmd, cwd=HERE)
+            done = subprocess.run(cmd, cwd=HERE, env=env)
             print(
                 f"== {script}: exit {done.returncode} in {time.perf_counter() - t0:.0f} s",
                 flush=True,

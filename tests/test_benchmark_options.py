@@ -11,6 +11,7 @@ one it refuses exits 2 before it.
 from __future__ import annotations
 
 import importlib.util
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -115,3 +116,44 @@ def test_a_common_option_written_with_equals_is_read(common):
     assert common._split_common("--cpu-threads=2") == ["--cpu-threads", "2"]
     assert common._split_common("--retain-memory") == ["--retain-memory"]
     assert common._split_common("--widths=1,2") == ["--widths=1,2"]  # not a common option
+
+
+def test_a_run_of_its_own_leaves_the_results_folder_as_it_was(tmp_path):
+    """``run_all.py --results DIR``: every job's JSON (``_common.RESULTS``, from the
+    environment variable run_all sets for its jobs) and summary.md go to DIR, so a whole
+    run does not overwrite the files that earlier runs left in benchmarks/results."""
+    results = tmp_path / "run"
+    results.mkdir()
+    run = BENCHMARKS / "results" / "run23"
+    for name in ("ceiling.json", "closed_loop.json"):  # run 23's: the ceiling's line needs both
+        (results / name).write_text((run / name).read_text())
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in (BENCHMARKS / "results").iterdir())
+    out = _run("run_all.py", "--summary", "--results", str(results))
+    assert out.returncode == 0, out.stderr[-2000:]
+    summary = (results / "summary.md").read_text()
+    assert summary.startswith("Machine: AMD EPYC, 2 cores"), summary
+    assert "Ceiling: float32 matrix product 125 GFLOP/s" in summary, summary
+    assert "| closed loop: fast | 1024 | 14.77 M |" in summary, summary
+    assert summary in out.stdout
+    after = sorted((p.name, p.stat().st_mtime_ns) for p in (BENCHMARKS / "results").iterdir())
+    assert after == before
+    # a path that is a file is refused by name, before anything runs
+    out = _run("run_all.py", "--results", str(results / "ceiling.json"))
+    assert out.returncode == 2 and "exists and is not a folder" in out.stderr, out.stderr
+    assert not out.stdout
+
+    # the scripts' own folder: the variable's, else benchmarks/results
+    probe = "import sys; sys.path.insert(0, sys.argv[1]); import _common; print(_common.RESULTS)"
+    for env, want in (
+        ({}, BENCHMARKS / "results"),
+        ({"SUSPJAX_BENCHMARK_RESULTS": str(results)}, results),
+    ):
+        got = subprocess.run(
+            [sys.executable, "-c", probe, str(BENCHMARKS)],
+            capture_output=True,
+            text=True,
+            env={k: v for k, v in os.environ.items() if k != "SUSPJAX_BENCHMARK_RESULTS"} | env,
+            timeout=60,
+        )
+        assert got.returncode == 0, got.stderr
+        assert Path(got.stdout.strip()) == want.resolve()
