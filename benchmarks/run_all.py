@@ -41,8 +41,8 @@ JOBS = [
 ]
 
 
-def load(name):
-    path = RESULTS / f"{name}.json"
+def _load(results: Path, name: str):
+    path = results / f"{name}.json"
     return json.loads(path.read_text()) if path.exists() else None
 
 
@@ -61,7 +61,12 @@ def fmt(v, digits=3):
     return f"{v:.{digits}g}"
 
 
-def summary() -> str:
+def summary(results: Path = RESULTS) -> str:
+    """The table of the JSON files in ``results``."""
+
+    def load(name):
+        return _load(results, name)
+
     cl, nf, dev = load("closed_loop"), load("closed_loop_flag"), load("closed_loop_2dev")
     one, procs = load("closed_loop_1thread"), load("closed_loop_2proc")
     grad_one = load("gradient_1thread")
@@ -272,7 +277,6 @@ def summary() -> str:
 
 
 def main():
-    global RESULTS
     import argparse
 
     parser = argparse.ArgumentParser(
@@ -292,26 +296,25 @@ def main():
         "files of earlier runs as they are",
     )
     args = parser.parse_args()
-    if args.results is not None:
-        RESULTS = Path(args.results).resolve()
-        if RESULTS.exists() and not RESULTS.is_dir():
-            parser.error(f"--results {args.results}: exists and is not a folder")
+    results = RESULTS if args.results is None else Path(args.results).resolve()
+    if results.exists() and not results.is_dir():
+        parser.error(f"--results {args.results}: exists and is not a folder")
     quick = args.quick
     if not args.summary:
-        RESULTS.mkdir(parents=True, exist_ok=True)
-        env = dict(os.environ, **{RESULTS_ENV: str(RESULTS)})
-        print(f"results: {RESULTS}", flush=True)
-        for script, args in JOBS:
-            cmd = [sys.executable, str(HERE / script), *args, *(["--quick"] if quick else [])]
+        results.mkdir(parents=True, exist_ok=True)
+        env = dict(os.environ, **{RESULTS_ENV: str(results)})
+        print(f"results: {results}", flush=True)
+        for script, job_args in JOBS:
+            cmd = [sys.executable, str(HERE / script), *job_args, *(["--quick"] if quick else [])]
             t0 = time.perf_counter()
-            print(f"== {script} {' '.join(args)}", flush=True)
+            print(f"== {script} {' '.join(job_args)}", flush=True)
             done = subprocess.run(cmd, cwd=HERE, env=env)
             print(
                 f"== {script}: exit {done.returncode} in {time.perf_counter() - t0:.0f} s",
                 flush=True,
             )
-    text = summary()
-    (RESULTS / "summary.md").write_text(text)
+    text = summary(results)
+    (results / "summary.md").write_text(text)
     print(text)
 
 
