@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from suspjax import threefry
 from suspjax.cost import CostSpec, batch_cost
 from suspjax.io import write_atomic
 from suspjax.parameterise import Tunable, split
@@ -132,7 +133,7 @@ def make_step(
         )
 
     def step(free_raw, opt_state, key, index):
-        roads = sample_roads(jax.random.fold_in(key, index))
+        roads = sample_roads(threefry.fold_in(key, index))
         (value, terms), grads = jax.value_and_grad(loss, has_aux=True)(free_raw, roads)
         grad_norm = optax.tree_utils.tree_norm(grads)
         finite = jnp.isfinite(grad_norm) & jnp.isfinite(value)

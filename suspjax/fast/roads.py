@@ -11,8 +11,10 @@ step (0.65 s for 16 roads here, against tens of ms for simulating them). On a un
 so each road is one matrix product ``[cos P, −sin P] (N/L × 2m) @ [cos Q; sin Q] (2m × L)``
 with only ``m (N/L + L)`` sines and cosines (``L ≈ √N``). Frequencies, phases and
 amplitudes are drawn exactly as :mod:`suspjax.roads.iso8608` draws them (same keys, same
-``fold_in``/``split``/``uniform`` calls), so the roads are the same to rounding (tested in
-float64); in float32 both carry the rounding of arguments up to ``2π n_max V t`` rad.
+``fold_in``/``split``/``uniform`` calls, through :mod:`suspjax.threefry`, which gives
+``jax.random``'s bits without its rolled hash loop), so the roads are the same to rounding
+(tested in float64); in float32 both carry the rounding of arguments up to ``2π n_max V t``
+rad.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
+from suspjax import threefry
 from suspjax.roads._util import smooth_unit_step
 from suspjax.roads.grid import time_grid
 
@@ -99,17 +102,13 @@ def _generate(
     fade = smooth_unit_step(t, 0.0, fade_in)
 
     def one(road_key):
-        f1, p1 = _iso._draws(
-            jax.random.fold_in(road_key, 0), m, dtype, lower, upper, spacing, jitter
-        )
+        f1, p1 = _iso._draws(threefry.fold_in(road_key, 0), m, dtype, lower, upper, spacing, jitter)
         left = _track(f1[None], amplitudes[None], p1[None], speed, h, n_samples, block)
         if n_wheels == 1:
             return (left * fade)[:, None]
         if tracks == "identical":
             return jnp.stack([left, left], axis=1) * fade[:, None]
-        f2, p2 = _iso._draws(
-            jax.random.fold_in(road_key, 1), m, dtype, lower, upper, spacing, jitter
-        )
+        f2, p2 = _iso._draws(threefry.fold_in(road_key, 1), m, dtype, lower, upper, spacing, jitter)
         if rho_fn is not None:
             rho_1 = jnp.clip(jnp.asarray(rho_fn(f1), dtype), 0.0, 1.0)
             rho_2 = jnp.clip(jnp.asarray(rho_fn(f2), dtype), 0.0, 1.0)
@@ -128,7 +127,7 @@ def _generate(
         )
         return jnp.stack([left, right], axis=1) * fade[:, None]
 
-    keys = jax.random.split(key, n_roads)
+    keys = threefry.split(key, n_roads)
     return jax.lax.map(one, keys, batch_size=min(road_block, n_roads))
 
 
@@ -166,10 +165,8 @@ def iso8608_batch(
         )
     t = time_grid(duration, dt, dtype=dtype)
     dtype = t.dtype
-    # Validate every option exactly as the per-road generator does (on a 2-sample grid).
-    _iso.iso8608(
-        jax.random.key(0) if isinstance(key, int) else key,
-        t[:2],
+    # Every option checked as the per-road generator checks it (no synthesis traced).
+    _iso._check_options(
         road_class=road_class,
         speed=speed,
         n_wheels=n_wheels,
@@ -182,6 +179,7 @@ def iso8608_batch(
         jitter=jitter,
         waviness=waviness,
         fade_in=fade_in,
+        rear_delay=None,
     )
     _iso._check_int("n_roads", n_roads, 1)
     g0 = _iso.class_roughness(road_class)

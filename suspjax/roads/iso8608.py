@@ -52,6 +52,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from suspjax import threefry
 from suspjax.roads._util import (
     as_time,
     check_choice,
@@ -243,6 +244,56 @@ def _sum_of_cosines(x, freqs, weights, phases):
     return total
 
 
+def _check_options(
+    *,
+    road_class,
+    speed,
+    n_wheels,
+    tracks,
+    correlation,
+    n_components,
+    n_min,
+    n_max,
+    spacing,
+    jitter,
+    waviness,
+    fade_in,
+    rear_delay,
+):
+    """:func:`iso8608`'s options checked (``ValueError`` naming the one that is not
+    allowed); returns ``(g0, waviness)`` as numbers. Shared with :mod:`suspjax.fast.roads`,
+    which checks them without tracing a synthesis."""
+    g0 = class_roughness(road_class)
+    check_positive("speed", speed)
+    check_n_wheels(n_wheels)
+    check_rear_delay(rear_delay, n_wheels)
+    check_choice("tracks", tracks, TRACKS)
+    if tracks == "correlated":
+        if correlation is None:
+            raise ValueError(
+                "correlation=None is not allowed with tracks='correlated': give the "
+                "correlation coefficient rho in [0, 1] (or a function of n, cycles/m)"
+            )
+        if not callable(correlation):
+            check_value("correlation", correlation, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
+    elif correlation is not None:
+        raise ValueError(
+            f"correlation={correlation!r} is not allowed with tracks={tracks!r}: "
+            "correlation is only used with tracks='correlated'"
+        )
+    _check_int("n_components", n_components, 1)
+    check_positive("n_min", n_min)
+    lo_f = concrete_float(n_min)
+    check_value("n_max", n_max, lambda v: lo_f is None or v > lo_f, f"a number > n_min = {n_min!r}")
+    check_choice("spacing", spacing, SPACINGS)
+    check_choice("jitter", jitter, (True, False))
+    w = concrete_float(waviness)
+    if w is None or not np.isfinite(w):
+        raise ValueError(f"waviness={waviness!r} is not allowed: waviness must be a finite number")
+    check_nonnegative("fade_in", fade_in)
+    return g0, w
+
+
 def iso8608(
     key,
     t,
@@ -308,34 +359,21 @@ def iso8608(
     """
     t = as_time(t)
     dtype = t.dtype
-    g0 = class_roughness(road_class)
-    check_positive("speed", speed)
-    check_n_wheels(n_wheels)
-    check_rear_delay(rear_delay, n_wheels)
-    check_choice("tracks", tracks, TRACKS)
-    if tracks == "correlated":
-        if correlation is None:
-            raise ValueError(
-                "correlation=None is not allowed with tracks='correlated': give the "
-                "correlation coefficient rho in [0, 1] (or a function of n, cycles/m)"
-            )
-        if not callable(correlation):
-            check_value("correlation", correlation, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
-    elif correlation is not None:
-        raise ValueError(
-            f"correlation={correlation!r} is not allowed with tracks={tracks!r}: "
-            "correlation is only used with tracks='correlated'"
-        )
-    _check_int("n_components", n_components, 1)
-    check_positive("n_min", n_min)
-    lo_f = concrete_float(n_min)
-    check_value("n_max", n_max, lambda v: lo_f is None or v > lo_f, f"a number > n_min = {n_min!r}")
-    check_choice("spacing", spacing, SPACINGS)
-    check_choice("jitter", jitter, (True, False))
-    w = concrete_float(waviness)
-    if w is None or not np.isfinite(w):
-        raise ValueError(f"waviness={waviness!r} is not allowed: waviness must be a finite number")
-    check_nonnegative("fade_in", fade_in)
+    g0, w = _check_options(
+        road_class=road_class,
+        speed=speed,
+        n_wheels=n_wheels,
+        tracks=tracks,
+        correlation=correlation,
+        n_components=n_components,
+        n_min=n_min,
+        n_max=n_max,
+        spacing=spacing,
+        jitter=jitter,
+        waviness=waviness,
+        fade_in=fade_in,
+        rear_delay=rear_delay,
+    )
     return _synthesise(
         _as_key(key),
         t,
@@ -374,10 +412,10 @@ def _draws(key, m: int, dtype, lower, upper, spacing: str, jitter: bool):
     The draws are float32 whatever ``dtype``, so float32 and float64 runs with one key give
     the same road (to float32 precision).
     """
-    k_phase, k_offset = jax.random.split(key)
-    phases = 2.0 * jnp.pi * jax.random.uniform(k_phase, (m,), jnp.float32).astype(dtype)
+    k_phase, k_offset = threefry.split(key)
+    phases = 2.0 * jnp.pi * threefry.uniform(k_phase, (m,)).astype(dtype)
     if jitter:
-        u = jax.random.uniform(k_offset, (m,), jnp.float32).astype(dtype)
+        u = threefry.uniform(k_offset, (m,)).astype(dtype)
     else:
         u = jnp.full((m,), 0.5, dtype)
     if spacing == "log":
@@ -413,7 +451,7 @@ def _synthesise(
 
     def source(j):
         """One independent synthesis: (frequencies, phases), each shape (m,)."""
-        return _draws(jax.random.fold_in(key, j), m, dtype, lower, upper, spacing, jitter)
+        return _draws(threefry.fold_in(key, j), m, dtype, lower, upper, spacing, jitter)
 
     freqs_1, phases_1 = source(0)
     if n_wheels > 1 and two_tracks:
@@ -459,6 +497,6 @@ def iso8608_batch(key, t, n_roads: int, **kwargs) -> jnp.ndarray:
         **kwargs: the keyword options of :func:`iso8608`.
     """
     _check_int("n_roads", n_roads, 1)
-    keys = jax.random.split(_as_key(key), n_roads)
+    keys = threefry.split(_as_key(key), n_roads)
     t = as_time(t)
     return jax.vmap(lambda k: iso8608(k, t, **kwargs))(keys)

@@ -1,0 +1,133 @@
+"""``jax.random``'s ``split``, ``fold_in`` and ``uniform`` for Threefry keys, bit for bit, with
+the hash written out as straight-line integer arithmetic.
+
+Why: on CPU JAX lowers each Threefry-2x32 hash as a rolled loop (five iterations of four
+rounds, a ``while`` in the HLO), and XLA compiles every such loop on its own, ≈ 0.1 s
+each with the classic emitters. The road sampler of a tuning step draws through ten of
+them (the step's ``fold_in``, one ``split`` per batch, then per track a ``fold_in``, a
+``split`` and two ``uniform``), about 0.5 s of its 5 s compile. Unrolled, the same hash
+is a chain of adds, rotates and xors that XLA fuses with what reads it (what JAX itself
+emits on GPU).
+
+The results are those of ``jax.random`` with JAX's default implementation,
+``threefry2x32``, and its ``jax_threefry_partitionable`` layout (JAX's default since
+0.5); tests compare them bit for bit. For any other key implementation or layout each
+function calls ``jax.random`` itself, so a caller never has to check which it got.
+Keys are ``jax.random`` keys, typed (``jax.random.key``) or raw ``uint32 (2,)``
+(``jax.random.PRNGKey``), and come back in the kind they were given.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+_IMPL = "threefry2x32"
+# Threefry-2x32's rotation constants and key-schedule parity (Salmon et al., "Parallel
+# random numbers: as easy as 1, 2, 3", SC 2011; JAX's jax._src.random.threefry2x32).
+_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
+_PARITY = np.uint32(0x1BD11BDA)
+
+
+def _is_typed(key) -> bool:
+    return jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
+
+
+def supported(key) -> bool:
+    """Whether this module computes the draws of ``key`` itself (else it calls ``jax.random``)."""
+    if not jax.config.jax_threefry_partitionable:
+        return False
+    if _is_typed(key):
+        return str(jax.random.key_impl(key)) == _IMPL
+    return (
+        key.dtype == jnp.uint32
+        and key.shape[-1:] == (2,)
+        and str(jax.config.jax_default_prng_impl) == _IMPL
+    )
+
+
+def _rotate_left(x, r: int):
+    return lax.bitwise_or(
+        lax.shift_left(x, np.uint32(r)), lax.shift_right_logical(x, np.uint32(32 - r))
+    )
+
+
+# lax, not jax.numpy: each jax.numpy operator is a call of its own to trace, and the hash
+# is 120 of them (its trace cost 0.4 s of the road sampler's, against 0.1 s without it).
+# jit(inline=True): a second call with the same shapes reuses the first one's trace.
+@functools.partial(jax.jit, inline=True)
+def hash_2x32(k1, k2, x1, x2):
+    """The Threefry-2x32 block cipher (20 rounds) of counts ``(x1, x2)`` under key ``(k1, k2)``.
+
+    All ``uint32``, broadcast together; returns the pair of ``uint32`` outputs.
+    """
+    k1, k2, x1, x2 = jnp.broadcast_arrays(k1, k2, x1, x2)
+    ks = (k1, k2, lax.bitwise_xor(lax.bitwise_xor(k1, k2), jnp.full_like(k1, _PARITY)))
+    x1, x2 = lax.add(x1, ks[0]), lax.add(x2, ks[1])
+    for i in range(5):
+        for r in _ROTATIONS[i % 2]:
+            x1 = lax.add(x1, x2)
+            x2 = lax.bitwise_xor(_rotate_left(x2, r), x1)
+        x1 = lax.add(x1, ks[(i + 1) % 3])
+        x2 = lax.add(lax.add(x2, ks[(i + 2) % 3]), jnp.full_like(x2, i + 1))
+    return x1, x2
+
+
+def _data(key):
+    data = jax.random.key_data(key) if _is_typed(key) else key
+    return data[..., 0], data[..., 1]
+
+
+def _like(key, k1, k2):
+    data = jnp.stack([k1, k2], axis=-1)
+    return jax.random.wrap_key_data(data, impl=_IMPL) if _is_typed(key) else data
+
+
+def _counts(shape):
+    """The low words of a 64-bit iota of ``shape`` (its high words are 0 below 2**32)."""
+    size = math.prod(shape)
+    if size >= 2**32:
+        raise ValueError(f"shape={shape!r}: at most 2**32 - 1 draws per call")
+    return jnp.arange(size, dtype=jnp.uint32).reshape(shape)
+
+
+def split(key, num: int = 2):
+    """``jax.random.split(key, num)`` for one key."""
+    if not supported(key) or key.shape != (() if _is_typed(key) else (2,)):
+        return jax.random.split(key, num)
+    k1, k2 = _data(key)
+    b1, b2 = hash_2x32(k1, k2, jnp.uint32(0), _counts((num,)))
+    return _like(key, b1, b2)
+
+
+def fold_in(key, data):
+    """``jax.random.fold_in(key, data)`` for one key and an integer scalar ``data``."""
+    if not supported(key) or key.shape != (() if _is_typed(key) else (2,)):
+        return jax.random.fold_in(key, data)
+    k1, k2 = _data(key)
+    # jax.random folds the 64-bit seed (0, data) in as the count pair of one block
+    word = jnp.asarray(jnp.asarray(data), dtype=jnp.uint32)
+    b1, b2 = hash_2x32(k1, k2, jnp.uint32(0), word)
+    return _like(key, b1, b2)
+
+
+def uniform(key, shape: tuple[int, ...], dtype=jnp.float32):
+    """``jax.random.uniform(key, shape, dtype)`` on ``[0, 1)`` for one key, float32 only."""
+    if (
+        not supported(key)
+        or key.shape != (() if _is_typed(key) else (2,))
+        or jnp.dtype(dtype) != jnp.float32
+    ):
+        return jax.random.uniform(key, shape, dtype)
+    k1, k2 = _data(key)
+    b1, b2 = hash_2x32(k1, k2, jnp.uint32(0), _counts(tuple(shape)))
+    bits = b1 ^ b2
+    # 23 random mantissa bits under the exponent of 1.0: a float in [1, 2), then shifted
+    one = np.array(1.0, np.float32).view(np.uint32)
+    floats = jax.lax.bitcast_convert_type((bits >> np.uint32(9)) | one, jnp.float32) - 1.0
+    return jnp.maximum(0.0, floats).astype(jnp.float32)
