@@ -58,23 +58,23 @@ def _rotate_left(x, r: int):
 
 
 # lax, not jax.numpy: each jax.numpy operator is a call of its own to trace, and the hash
-# is 120 of them (its trace cost 0.4 s of the road sampler's, against 0.1 s without it).
-# jit(inline=True): a second call with the same shapes reuses the first one's trace.
+# is 120 of them (the 16-road sampler traced in 0.48 s so, 0.19 s with lax, 0.09 s with
+# jax.random's draws). jit(inline=True): a call with the same shapes reuses a trace.
 @functools.partial(jax.jit, inline=True)
 def hash_2x32(k1, k2, x1, x2):
     """The Threefry-2x32 block cipher (20 rounds) of counts ``(x1, x2)`` under key ``(k1, k2)``.
 
-    All ``uint32``, broadcast together; returns the pair of ``uint32`` outputs.
+    All ``uint32``, each rank-0 or of one common shape; returns the two output words.
     """
-    k1, k2, x1, x2 = jnp.broadcast_arrays(k1, k2, x1, x2)
-    ks = (k1, k2, lax.bitwise_xor(lax.bitwise_xor(k1, k2), jnp.full_like(k1, _PARITY)))
+    # lax's binary ops broadcast a rank-0 operand, so scalar keys need no broadcast
+    ks = (k1, k2, lax.bitwise_xor(lax.bitwise_xor(k1, k2), _PARITY))
     x1, x2 = lax.add(x1, ks[0]), lax.add(x2, ks[1])
     for i in range(5):
         for r in _ROTATIONS[i % 2]:
             x1 = lax.add(x1, x2)
             x2 = lax.bitwise_xor(_rotate_left(x2, r), x1)
         x1 = lax.add(x1, ks[(i + 1) % 3])
-        x2 = lax.add(lax.add(x2, ks[(i + 2) % 3]), jnp.full_like(x2, i + 1))
+        x2 = lax.add(lax.add(x2, ks[(i + 2) % 3]), np.uint32(i + 1))
     return x1, x2
 
 
