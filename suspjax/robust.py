@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from suspjax import threefry
 from suspjax.cost import CostSpec, cost_terms, raw_terms
 from suspjax.parameterise import Tunable, split
 from suspjax.rollout import simulate_batch
@@ -107,7 +108,7 @@ def draw_factors(
             raise ValueError(f"half-range of {quantity} must be in [0, 1), got {h!r}")
         fields = quantity_fields(vehicle, quantity)
         width = len(fields) if dist.independent_sides else 1
-        u = jax.random.uniform(jax.random.fold_in(key, index), (n, width), dtype)
+        u = threefry.uniform(threefry.fold_in(key, index), (n, width), dtype)
         draw = 1.0 + h * (2.0 * u - 1.0)
         for j, name in enumerate(fields):
             factors[name] = draw[:, j if dist.independent_sides else 0]
@@ -140,7 +141,7 @@ def vehicle_sampler(
     per road from ``fold_in(key, VEHICLE_STREAM)``."""
 
     def sample(key):
-        factors = draw_factors(jax.random.fold_in(key, VEHICLE_STREAM), dist, vehicle, n)
+        factors = draw_factors(threefry.fold_in(key, VEHICLE_STREAM), dist, vehicle, n)
         return sample_roads(key), factors
 
     return sample

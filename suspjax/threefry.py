@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 
 import jax
 import jax.numpy as jnp
@@ -39,15 +40,21 @@ def _is_typed(key) -> bool:
 
 
 def supported(key) -> bool:
-    """Whether this module computes the draws of ``key`` itself (else it calls ``jax.random``)."""
-    if not jax.config.jax_threefry_partitionable:
+    """Whether this module computes the draws of ``key`` itself: one Threefry key (else each
+    function calls ``jax.random``, which also says what is wrong with a key it refuses)."""
+    dtype, shape = getattr(key, "dtype", None), getattr(key, "shape", None)
+    if dtype is None or shape is None or not jax.config.jax_threefry_partitionable:
         return False
-    if _is_typed(key):
-        return str(jax.random.key_impl(key)) == _IMPL
+    if jnp.issubdtype(dtype, jax.dtypes.prng_key):
+        return shape == () and str(jax.random.key_impl(key)) == _IMPL
+    # a raw key, as jax.random reads it only by default: it may warn about or refuse raw
+    # keys (jax_legacy_prng_key), or answer them with typed ones (jax_enable_custom_prng)
     return (
-        key.dtype == jnp.uint32
-        and key.shape[-1:] == (2,)
+        dtype == jnp.uint32
+        and shape == (2,)
         and str(jax.config.jax_default_prng_impl) == _IMPL
+        and jax.config.jax_legacy_prng_key == "allow"
+        and not jax.config.jax_enable_custom_prng
     )
 
 
@@ -88,44 +95,54 @@ def _like(key, k1, k2):
     return jax.random.wrap_key_data(data, impl=_IMPL) if _is_typed(key) else data
 
 
+def _shape(shape) -> tuple[int, ...] | None:
+    """``shape`` as a tuple of sizes if this module draws it (``None``: ``jax.random`` does)."""
+    try:
+        dims = tuple(operator.index(d) for d in (shape if np.ndim(shape) else (shape,)))
+    except TypeError:
+        return None
+    if any(d < 0 for d in dims) or math.prod(dims) >= 2**32:
+        return None
+    return dims
+
+
 def _counts(shape):
-    """The low words of a 64-bit iota of ``shape`` (its high words are 0 below 2**32)."""
-    size = math.prod(shape)
-    if size >= 2**32:
-        raise ValueError(f"shape={shape!r}: at most 2**32 - 1 draws per call")
-    return jnp.arange(size, dtype=jnp.uint32).reshape(shape)
+    """The low words of a 64-bit iota of ``shape`` (its high words are 0 below 2**32 draws)."""
+    return jnp.arange(math.prod(shape), dtype=jnp.uint32).reshape(shape)
 
 
-def split(key, num: int = 2):
-    """``jax.random.split(key, num)`` for one key."""
-    if not supported(key) or key.shape != (() if _is_typed(key) else (2,)):
+def split(key, num: int | tuple[int, ...] = 2):
+    """``jax.random.split(key, num)``."""
+    shape = _shape(num)
+    if not supported(key) or shape is None:
         return jax.random.split(key, num)
     k1, k2 = _data(key)
-    b1, b2 = hash_2x32(k1, k2, jnp.uint32(0), _counts((num,)))
+    b1, b2 = hash_2x32(k1, k2, jnp.uint32(0), _counts(shape))
     return _like(key, b1, b2)
 
 
 def fold_in(key, data):
-    """``jax.random.fold_in(key, data)`` for one key and an integer scalar ``data``."""
-    if not supported(key) or key.shape != (() if _is_typed(key) else (2,)):
+    """``jax.random.fold_in(key, data)``."""
+    if not supported(key) or np.ndim(data):
         return jax.random.fold_in(key, data)
     k1, k2 = _data(key)
     # jax.random folds the 64-bit seed (0, data) in as the count pair of one block
-    word = jnp.asarray(jnp.asarray(data), dtype=jnp.uint32)
+    word = jnp.asarray(data, dtype=jnp.uint32)
     b1, b2 = hash_2x32(k1, k2, jnp.uint32(0), word)
     return _like(key, b1, b2)
 
 
-def uniform(key, shape: tuple[int, ...], dtype=jnp.float32):
-    """``jax.random.uniform(key, shape, dtype)`` on ``[0, 1)`` for one key, float32 only."""
-    if (
-        not supported(key)
-        or key.shape != (() if _is_typed(key) else (2,))
-        or jnp.dtype(dtype) != jnp.float32
-    ):
+def uniform(key, shape=(), dtype=jnp.float32):
+    """``jax.random.uniform(key, shape, dtype)`` on ``[0, 1)``; drawn here in float32 only.
+
+    Unlike ``jax.random.uniform``, whose default dtype follows ``jax_enable_x64``, the
+    default is float32.
+    """
+    dims = _shape(shape)
+    if not supported(key) or dims is None or jnp.dtype(dtype) != jnp.float32:
         return jax.random.uniform(key, shape, dtype)
     k1, k2 = _data(key)
-    b1, b2 = hash_2x32(k1, k2, jnp.uint32(0), _counts(tuple(shape)))
+    b1, b2 = hash_2x32(k1, k2, jnp.uint32(0), _counts(dims))
     bits = b1 ^ b2
     # 23 random mantissa bits under the exponent of 1.0: a float in [1, 2), then shifted
     one = np.array(1.0, np.float32).view(np.uint32)
