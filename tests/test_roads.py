@@ -9,6 +9,7 @@ import pytest
 from scipy import signal
 
 from suspjax import roads
+from suspjax.fast import roads as fast_roads
 
 DT = 1e-3
 
@@ -296,12 +297,19 @@ def test_iso8608_class_table_and_psd():
         ({"n_min": 1.0, "n_max": 0.5}, r"n_max=0.5"),
         ({"spacing": "octave"}, r"spacing='octave'"),
         ({"fade_in": -1.0}, r"fade_in=-1.0"),
+        ({"n_wheels": 2.0}, r"n_wheels=2.0"),
+        ({"n_max": float("inf")}, r"n_max=inf.*finite"),
+        ({"waviness": "2"}, r"waviness='2'"),
+        ({"speed": "20"}, r"speed='20'"),
     ],
 )
 def test_iso8608_errors(kwargs, match):
     t = SMALL_T
     with pytest.raises(ValueError, match=match):
         roads.iso8608(jax.random.key(0), t, **kwargs)
+    if kwargs.get("n_wheels", 2) != 3:  # the fast generator refuses 3 wheels in its own words
+        with pytest.raises(ValueError, match=match):
+            fast_roads.iso8608_batch(jax.random.key(0), 0.01, 1e-3, 2, **kwargs)
 
 
 def test_iso8608_class_letter_is_case_insensitive():

@@ -24,7 +24,11 @@ _N_WHEELS_ALLOWED = (
 
 
 def check_n_wheels(n_wheels) -> None:
-    if isinstance(n_wheels, bool) or n_wheels not in N_WHEELS:
+    if (
+        not isinstance(n_wheels, (int, np.integer))
+        or isinstance(n_wheels, bool)
+        or (n_wheels not in N_WHEELS)
+    ):
         raise ValueError(
             f"n_wheels={n_wheels!r} is not allowed: n_wheels must be one of {N_WHEELS} "
             + _N_WHEELS_ALLOWED
@@ -61,7 +65,8 @@ def check_value(name: str, value, ok: Callable[[float], bool], allowed: str) -> 
     Traced values (inside ``jit``/``vmap``/``grad``) cannot be checked and pass through.
     """
     v = concrete_float(value)
-    if v is not None and not ok(v):
+    # float("20") is 20.0: a string is refused here, not read as the number it spells
+    if isinstance(value, (str, bytes)) or (v is not None and not ok(v)):
         raise ValueError(f"{name}={value!r} is not allowed: {name} must be {allowed}")
 
 

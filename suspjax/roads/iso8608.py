@@ -284,11 +284,16 @@ def _check_options(
     _check_int("n_components", n_components, 1)
     check_positive("n_min", n_min)
     lo_f = concrete_float(n_min)
-    check_value("n_max", n_max, lambda v: lo_f is None or v > lo_f, f"a number > n_min = {n_min!r}")
+    check_value(
+        "n_max",
+        n_max,
+        lambda v: np.isfinite(v) and (lo_f is None or v > lo_f),
+        f"a finite number > n_min = {n_min!r}",
+    )
     check_choice("spacing", spacing, SPACINGS)
     check_choice("jitter", jitter, (True, False))
     w = concrete_float(waviness)
-    if w is None or not np.isfinite(w):
+    if w is None or isinstance(waviness, (str, bytes)) or not np.isfinite(w):
         raise ValueError(f"waviness={waviness!r} is not allowed: waviness must be a finite number")
     check_nonnegative("fade_in", fade_in)
     return g0, w
