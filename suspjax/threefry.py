@@ -2,17 +2,18 @@
 the hash written out as straight-line integer arithmetic.
 
 Why: on CPU JAX lowers each Threefry-2x32 hash as a rolled loop (five iterations of four
-rounds, a ``while`` in the HLO), and XLA compiles every such loop on its own, ≈ 0.1 s
-each with the classic emitters. The road sampler of a tuning step draws through ten of
-them (the step's ``fold_in``, one ``split`` per batch, then per track a ``fold_in``, a
-``split`` and two ``uniform``), about 0.5 s of its 5 s compile. Unrolled, the same hash
-is a chain of adds, rotates and xors that XLA fuses with what reads it (what JAX itself
-emits on GPU).
+rounds, a ``while`` in the HLO), and XLA compiles every such loop on its own. A tuning
+step drew through ten of them (the step's ``fold_in``, one ``split`` per batch, then per
+track a ``fold_in``, a ``split`` and two ``uniform``). Unrolled, the same hash is a chain
+of adds, rotates and xors that XLA fuses with what reads it (what JAX itself emits on
+GPU): the 16-road sampler's XLA compile 1.46 → 0.64 s, the tuning step's ≈ 5 s compile
+0.3–1.1 s shorter in fresh processes (docs/PERFORMANCE.md, attempt 102).
 
 The results are those of ``jax.random`` with JAX's default implementation,
 ``threefry2x32``, and its ``jax_threefry_partitionable`` layout (JAX's default since
-0.5); tests compare them bit for bit. For any other key implementation or layout each
-function calls ``jax.random`` itself, so a caller never has to check which it got.
+0.5); tests compare them bit for bit. For any other key implementation or layout, a batch
+of keys, or an argument this module does not draw (a float64 ``uniform``, a negative size),
+each function calls ``jax.random`` itself, so a caller never has to check which it got.
 Keys are ``jax.random`` keys, typed (``jax.random.key``) or raw ``uint32 (2,)``
 (``jax.random.PRNGKey``), and come back in the kind they were given.
 """
