@@ -7,7 +7,7 @@ step drew through ten of them (the step's ``fold_in``, one ``split`` per batch, 
 track a ``fold_in``, a ``split`` and two ``uniform``). Unrolled, the same hash is a chain
 of adds, rotates and xors that XLA fuses with what reads it (what JAX itself emits on
 GPU): the 16-road sampler's XLA compile 1.46 → 0.64 s, the tuning step's ≈ 5 s compile
-0.3–1.1 s shorter in fresh processes (docs/PERFORMANCE.md, attempt 102).
+0.3–1.2 s shorter in fresh processes (docs/PERFORMANCE.md, attempt 102).
 
 The results are those of ``jax.random`` with JAX's default implementation,
 ``threefry2x32``, and its ``jax_threefry_partitionable`` layout (JAX's default since
