@@ -145,7 +145,7 @@ def uniform(key, shape=(), dtype=jnp.float32):
     k1, k2 = _data(key)
     b1, b2 = hash_2x32(k1, k2, jnp.uint32(0), _counts(dims))
     bits = b1 ^ b2
-    # 23 random mantissa bits under the exponent of 1.0: a float in [1, 2), then shifted
+    # 23 random mantissa bits under the exponent of 1.0: a float in [1, 2), less 1 (exact,
+    # and never -0.0, so jax.random's max with minval = 0 and its scaling by 1 change nothing)
     one = np.array(1.0, np.float32).view(np.uint32)
-    floats = jax.lax.bitcast_convert_type((bits >> np.uint32(9)) | one, jnp.float32) - 1.0
-    return jnp.maximum(0.0, floats).astype(jnp.float32)
+    return lax.bitcast_convert_type((bits >> np.uint32(9)) | one, jnp.float32) - np.float32(1.0)

@@ -166,7 +166,7 @@ def iso8608_batch(
     t = time_grid(duration, dt, dtype=dtype)
     dtype = t.dtype
     # Every option checked as the per-road generator checks it (no synthesis traced).
-    _iso._check_options(
+    g0, w = _iso._check_options(
         road_class=road_class,
         speed=speed,
         n_wheels=n_wheels,
@@ -182,7 +182,6 @@ def iso8608_batch(
         rear_delay=None,
     )
     _iso._check_int("n_roads", n_roads, 1)
-    g0 = _iso.class_roughness(road_class)
     constant_rho = 0.0 if correlation is None or callable(correlation) else correlation
     return _generate(
         _iso._as_key(key),
@@ -201,7 +200,7 @@ def iso8608_batch(
         m=int(n_components),
         spacing=spacing,
         jitter=bool(jitter),
-        w=float(waviness),
+        w=w,
         dtype=dtype,
         road_block=int(road_block),
     )
