@@ -213,7 +213,8 @@ def test_tuning_gradient_matches_per_road():
     ref_loss = make_loss(model, fuzzy.fuzzy_controller(), tunable, vehicle, DT, spec)
     new_loss = fast_loss(fast.front_axle(), fast.fuzzy_controller(), tunable, vehicle, DT, spec)
     (v_ref, _), g_ref = jax.jit(jax.value_and_grad(ref_loss, has_aux=True))(point, road_batch)
-    (v_new, _), g_new = jax.jit(jax.value_and_grad(new_loss, has_aux=True))(point, road_batch)
+    new_value_and_grad = jax.jit(jax.value_and_grad(new_loss, has_aux=True))
+    (v_new, _), g_new = new_value_and_grad(point, road_batch)
     # the default packs the fuzzy parameters (2-D backward, attempt 37) and runs the
     # primal-form forward (checkpoint="adjoint", attempt 35); this one: the scalar split with
     # the hand-derived plant adjoint (attempt 34), jax.checkpoint per step
@@ -248,7 +249,10 @@ def test_tuning_gradient_matches_per_road():
     direction = jax.tree_util.tree_unflatten(
         treedef, [jax.random.normal(k, x.shape) for x, k in zip(leaves, keys[::-1], strict=True)]
     )
-    value = jax.jit(lambda p: new_loss(p, road_batch)[0])
+
+    def value(p):  # the compiled gradient's value: no other program to compile
+        return new_value_and_grad(p, road_batch)[0][0]
+
     h = 1e-6
 
     def moved(sign):
@@ -287,8 +291,7 @@ def test_wide_batch_gradient_matches_per_road(monkeypatch):
     point, _ = _away_from_seed(tunable, 6)
     spec = SPEC._replace(skip=SKIP)
     ref_loss = make_loss(model, fuzzy.fuzzy_controller(), tunable, vehicle, DT, spec)
-    want = jax.jit(jax.grad(lambda p: ref_loss(p, road_batch)[0]))(point)
-    ref_value = jax.jit(lambda p: ref_loss(p, road_batch)[0])(point)
+    ref_value, want = jax.jit(jax.value_and_grad(lambda p: ref_loss(p, road_batch)[0]))(point)
     for model_fast, padded in (
         (fast.front_axle(), False),
         # store_stages: the RK4 stages' values stored, not recomputed (attempt 86)
@@ -302,10 +305,13 @@ def test_wide_batch_gradient_matches_per_road(monkeypatch):
                 continue
             monkeypatch.setattr(fast.core, "cache_width", lambda width, itemsize: width + 5)
         loss = fast_loss(model_fast, fast.fuzzy_controller(), tunable, vehicle, DT, spec)
-        # the traced loss runs n + 5 roads exactly where padded
-        widths = str(jax.make_jaxpr(lambda p, loss=loss: loss(p, road_batch))(point))
+        traced = jax.jit(jax.value_and_grad(lambda p, loss=loss: loss(p, road_batch)[0])).trace(
+            point
+        )
+        # the traced gradient runs n + 5 roads exactly where padded
+        widths = str(traced.jaxpr)
         assert (f"[{n + 5}," in widths or f"[{n + 5}]" in widths) == padded
-        value, got = jax.jit(jax.value_and_grad(lambda p, loss=loss: loss(p, road_batch)[0]))(point)
+        value, got = traced.lower().compile()(point)
         np.testing.assert_allclose(value, ref_value, rtol=1e-9)
         for a, b in zip(
             jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(want), strict=True
