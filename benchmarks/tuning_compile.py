@@ -6,12 +6,14 @@ every group free), 16 roads × 3 s sampled inside it by the fast generator, adam
 ``compiler_options="auto"`` (as ``benchmarks/gradient.py``'s "Compile of the whole tuning
 step" rows). Each worker is a fresh process (nothing cached) that times JAX's tracing
 (``jit(...).trace``), lowering to StableHLO, and XLA's compile separately, then the step's
-run time (minimum of 10 calls). Workers alternate for ``--rounds N`` (default 3; 1 with
-``--quick``); with ``--against DIR`` the ``suspjax`` found in ``DIR`` (e.g. a
-``git worktree`` of an earlier commit) alternates with this checkout in the same run (each
-round switching which goes first; every worker checks which ``suspjax`` it imported), and
-the largest relative difference of the two steps' updated parameters is printed. Each
-checkout is labelled by its commit; the JSON holds every process's figures.
+run time (minimum of 10 calls); the trace's time inside ``jax.closure_convert`` (the
+adjoint's traces of the step) and ``jax.eval_shape`` is reported on its own, and after the
+step's figures the road sampler is compiled alone (its XLA time). Workers alternate for
+``--rounds N`` (default 3; 1 with ``--quick``); with ``--against DIR`` the ``suspjax`` found
+in ``DIR`` (e.g. a ``git worktree`` of an earlier commit) alternates with this checkout in the
+same run (each round switching which goes first; every worker checks which ``suspjax`` it
+imported), and the largest relative difference of the two steps' updated parameters is
+printed. Each checkout is labelled by its commit; the JSON holds every process's figures.
 
     python benchmarks/tuning_compile.py [--quick] [--rounds N] [--against DIR]
                                         [--cpu-threads N]
@@ -43,6 +45,7 @@ exit_on_help(ARGS, __doc__, {"--rounds": 1, "--against": 1, "--worker": 0})
 WORKER = "--worker" in ARGS
 ROUNDS = int_option(ARGS, "--rounds") or (1 if "--quick" in ARGS else 3)
 PHASES = ("trace_s", "lower_s", "xla_s", "total_s")
+PARTS = ("closure_convert_s", "eval_shape_s", "sampler_xla_s")
 
 
 def _launch() -> int:
@@ -68,8 +71,10 @@ def _launch() -> int:
     rows = []
     for code, results in runs.items():
         row = {"code": code, "rounds": len(results)}
-        for key in (*PHASES, "step_s"):
-            values = [r[key] for r in results]
+        for key in (*PHASES, "step_s", *PARTS):
+            values = [r[key] for r in results if key in r]  # an older worker may lack PARTS
+            if not values:
+                continue
             row[key] = statistics.median(values)
             row[key.replace("_s", "_range")] = f"{min(values):.2f}–{max(values):.2f}"
         rows.append(row)
@@ -85,6 +90,9 @@ def _launch() -> int:
                 ("total_s", "total s"),
                 ("total_range", "total s (range)"),
                 ("step_s", "step s (min of 10)"),
+                ("closure_convert_s", "of the trace: closure_convert s"),
+                ("eval_shape_s", "eval_shape s"),
+                ("sampler_xla_s", "sampler alone: XLA s"),
             ],
         )
     )
@@ -118,6 +126,7 @@ from gradient import DT, SPEC, TUNABLE, VEHICLE  # noqa: E402
 
 import suspjax  # noqa: E402
 from suspjax import fast  # noqa: E402
+from suspjax.runtime import fast_compile_options  # noqa: E402
 from suspjax.tune_setup import road_sampler  # noqa: E402
 from suspjax.tuning import OptimiserSpec, make_optimiser, make_step  # noqa: E402
 
@@ -130,8 +139,27 @@ def main() -> dict:
     raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
     step = make_step(loss, optimiser, sample, compiler_options="auto")
     args = (raw, optimiser.init(raw), jax.random.PRNGKey(0), jnp.asarray(0, jnp.int32))
+    inside = {"closure_convert": 0.0, "eval_shape": 0.0}
+
+    def clocked(name, fn):
+        def wrapper(*a, **k):
+            start = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                inside[name] += time.perf_counter() - start
+
+        return wrapper
+
+    originals = {name: getattr(jax, name) for name in inside}
+    for name, fn in originals.items():
+        setattr(jax, name, clocked(name, fn))
     t0 = time.perf_counter()
-    traced = step.trace(*args)
+    try:
+        traced = step.trace(*args)
+    finally:
+        for name, fn in originals.items():
+            setattr(jax, name, fn)
     t1 = time.perf_counter()
     lowered = traced.lower()
     t2 = time.perf_counter()
@@ -143,6 +171,11 @@ def main() -> dict:
         s0 = time.perf_counter()
         block(compiled(*args))
         runs.append(time.perf_counter() - s0)
+    # after the step's figures, so that they are a fresh process's
+    sampler = jax.jit(sample, compiler_options=fast_compile_options()).lower(args[2])
+    s0 = time.perf_counter()
+    sampler.compile()
+    sampler_xla = time.perf_counter() - s0
     return {
         "machine": machine(),
         "threads_suffix": threads_suffix(),
@@ -152,6 +185,9 @@ def main() -> dict:
         "xla_s": t3 - t2,
         "total_s": t3 - t0,
         "step_s": min(runs),
+        "closure_convert_s": inside["closure_convert"],
+        "eval_shape_s": inside["eval_shape"],
+        "sampler_xla_s": sampler_xla,
         "load": os.getloadavg()[0],
         "updated": {k: np.asarray(v).tolist() for k, v in updated.items()},
     }
