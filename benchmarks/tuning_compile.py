@@ -76,7 +76,7 @@ def _launch() -> int:
             if not values:
                 continue
             row[key] = statistics.median(values)
-            row[key.replace("_s", "_range")] = f"{min(values):.2f}–{max(values):.2f}"
+            row[key.removesuffix("_s") + "_range"] = f"{min(values):.2f}–{max(values):.2f}"
         rows.append(row)
     print(
         table(

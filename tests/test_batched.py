@@ -337,11 +337,14 @@ def test_stored_stages_with_a_tuned_vehicle():
         grad = jax.jit(jax.grad(lambda p, r: loss(p, r)[0]))
         return grad.lower(p32, r).compile().memory_analysis().temp_size_in_bytes
 
-    def per_step(model_fast):
-        return (temp_bytes(model_fast, 2000) - temp_bytes(model_fast, 1000)) / 1000
-
-    extra = per_step(fast.front_axle(store_stages=True)) - per_step(fast.front_axle())
-    assert 0.98 * 16 * batch * 4 <= extra <= 1.02 * 16 * batch * 4
+    # Both programs' fixed temporaries are the same to within a few hundred bytes (measured:
+    # 608 B of 10-27 MB), so one length separates the stored stages' 16 floats per road and
+    # step from them: 16.4 MB at 2 000 steps, against a 2 % window of 330 kB.
+    n_steps = 2000
+    extra = temp_bytes(fast.front_axle(store_stages=True), n_steps) - temp_bytes(
+        fast.front_axle(), n_steps
+    )
+    assert 0.98 * 16 * batch * 4 * n_steps <= extra <= 1.02 * 16 * batch * 4 * n_steps
 
     def stage_buffer(model_fast, width, n_steps=300):
         # the adjoint's (n_steps, 4, width) buffer per RK4 stage, in the traced gradient
