@@ -72,9 +72,7 @@ def _launch() -> int:
     for code, results in runs.items():
         row = {"code": code, "rounds": len(results)}
         for key in (*PHASES, "step_s", *PARTS):
-            values = [r[key] for r in results if key in r]  # an older worker may lack PARTS
-            if not values:
-                continue
+            values = [r[key] for r in results]
             row[key] = statistics.median(values)
             row[key.removesuffix("_s") + "_range"] = f"{min(values):.2f}–{max(values):.2f}"
         rows.append(row)
