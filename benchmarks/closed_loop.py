@@ -9,10 +9,13 @@ dt = 1e-3, 5 s roads, float32, every metric accumulated. Rows:
   and the same without metrics (final state only);
 * attempts at B = 1024 (and 8192): each change of docs/PERFORMANCE.md switched off or on;
 * ``--devices N`` runs the batch sharded over N host devices (one per core) instead;
+  the roads are laid out on the devices before the timed calls (``layout_s``: that copy's
+  time on its own), as the one-device rows time roads already on their device;
 * ``--processes N`` runs it sharded over N local processes (``jax.distributed``, gloo CPU
   collectives), each pinned to one CPU (one XLA thread), one device each: the script
   re-launches itself as the workers (``--worker I --port P``); a barrier before and after
-  each timed call, so the wall time covers every process; worker 0 writes the rows.
+  each timed call, so the wall time covers every process; worker 0 writes the rows. Its
+  roads are laid out before the timed calls too, each process its own devices' slices.
 
     python benchmarks/closed_loop.py [--quick] [--flag] [--devices N | --processes N]
                                      [--cpu-threads N] [--tag NAME]
@@ -192,7 +195,19 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
     batch runs block after block; XLA's cost analysis counts a loop body once)."""
     n = roads.shape[0]
     timer = timed_together if PROCESSES else timed
+    layout = None
     if DEVICES or PROCESSES:
+        # The roads laid out on the devices once, as the one-device rows time roads already
+        # on their device: a call given one device's array would copy all of it to the
+        # devices at every call (82 MiB at B = 1 024), and that copy, not the closed loop,
+        # is what these rows measured before session 29 (docs/PERFORMANCE.md, attempt 107).
+        # Its time is reported on its own (layout_s). A batch that does not divide is padded
+        # with its last road, as sharded() pads it; the rate counts the roads asked for.
+        mesh = sharding.batch_mesh()
+        size = sharding.padded_size(n, mesh)
+        padded = jnp.concatenate([roads, jnp.repeat(roads[-1:], size - n, axis=0)])
+        layout = timer(lambda: sharding.put_batch(padded, mesh), repeats=REPEATS)["wall_s"]
+        roads = sharding.put_batch(padded, mesh)
         call = sharding.sharded(fn)
         t_compile = timer(call, roads, repeats=1, warmup=0)["wall_s"]  # first call compiles
         flops = None
@@ -223,6 +238,7 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
         "road_steps_per_cpu_s": n * N_STEPS / t["cpu_s"],
         **(flops or {}),
         **({"memory": memory} if memory else {}),
+        **({"layout_s": layout} if layout is not None else {}),
         **({"walls": t["walls"], "cpus": t["cpus"]} if PROCESSES else {}),
         **extra,
     }
@@ -231,7 +247,8 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
     print(
         f"{label:44s} B={n:5d} compile {t_compile:5.2f} s  "
         f"{row['road_steps_per_s'] / 1e6:7.3f} M/s wall  "
-        f"{row['road_steps_per_cpu_s'] / 1e6:7.3f} M/cpu-s",
+        f"{row['road_steps_per_cpu_s'] / 1e6:7.3f} M/cpu-s"
+        + (f"  (laying out the roads: {layout * 1e3:.1f} ms)" if layout is not None else ""),
         flush=True,
     )
     return row
@@ -253,6 +270,8 @@ def main():
     if DEVICES:
         payload = {"machine": machine(), "options": OPTS, "rows": rows}
         write_json(TAG, payload)
+        print()
+        print(table(rows, COLUMNS))
         return
     if PROCESSES:
         # what the barrier closing each timed call costs by itself (a no-op timed)
@@ -356,6 +375,7 @@ COLUMNS = [
     ("road_steps_per_s", "road-steps/s"),
     ("road_steps_per_cpu_s", "road-steps/CPU-s"),
     ("flops_per_road_step", "flops/step"),
+    ("layout_s", "roads laid out s"),
 ]
 
 

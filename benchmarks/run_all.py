@@ -104,14 +104,18 @@ def summary(results: Path = RESULTS) -> str:
                 add(f"closed loop: {r['row']}", r, extra)
     if dev:
         for r in dev["rows"]:
-            add("closed loop: fast, sharded over 2 host devices (1 per core)", r)
+            laid = r.get("layout_s")  # absent before session 29: the copy was in each call
+            note = "" if laid is None else f"roads laid out first ({laid * 1e3:.1f} ms)"
+            add("closed loop: fast, sharded over 2 host devices (1 per core)", r, note)
     if one:
         for r in one["rows"]:
             if r.get("section") == "forward" and r["row"] == "fast":
                 add("closed loop: fast, one XLA CPU thread (--cpu-threads 1)", r)
     if procs:
         for r in procs["rows"]:
-            add("closed loop: fast, 2 processes (jax.distributed), 1 pinned core each", r)
+            laid = r.get("layout_s")
+            note = "" if laid is None else f"roads laid out first ({laid * 1e3:.1f} ms)"
+            add("closed loop: fast, 2 processes (jax.distributed), 1 pinned core each", r, note)
     if cl and nf:
         base = {r["B"]: r for r in cl["rows"] if r["row"] == "fast"}
         for r in nf["rows"]:

@@ -9,9 +9,15 @@ function on its own slice, in parallel; the results come back as one global arra
 identical to a one-device run (per road, the same arithmetic on the same numbers).
 
 Nothing here assumes a platform: the mesh is built from ``jax.devices()`` (every device of
-every process), so the same code runs on host CPUs (``XLA_FLAGS=
---xla_force_host_platform_device_count=N``, one device per core), a multi-GPU node, or several
-hosts after ``jax.distributed.initialize()``. With several processes each must call with the
+every process), so the same code runs on host CPUs (``jax.config.update("jax_num_cpu_devices",
+N)`` before the first computation, or ``XLA_FLAGS=--xla_force_host_platform_device_count=N``:
+one device per core), a multi-GPU node, or several hosts after ``jax.distributed.initialize()``.
+On one 2-core CPU, two host devices ran the 1 024-road forward 1.3-1.5x faster than one device
+on XLA's default two-thread pool, which keeps both cores busy too (docs/PERFORMANCE.md, run 27).
+An array held on one CPU device is laid out on the others from a numpy view of its buffer, not
+copied device to device (attempt 107).
+
+With several processes each must call with the
 same full (deterministic) batch — roads drawn from the same keys — and
 :func:`put_batch` hands each process's devices their slices
 (``jax.make_array_from_callback``); a global array already laid out (a previous sharded
@@ -105,6 +111,12 @@ def _put(tree, sharding):
     def put(x):
         if isinstance(x, jax.Array) and x.sharding.is_equivalent_to(sharding, x.ndim):
             return x  # already there (a previous sharded call's output): no copy
+        if _host_to_host(x, sharding):
+            # One CPU device's array to several: jax.device_put copies it device to device
+            # (82 MiB in 70-150 ms here), but from a numpy view of the same buffer it lays
+            # out each device's slice without that copy (< 1 ms). docs/PERFORMANCE.md,
+            # attempt 107. On an accelerator np.asarray would copy to the host and back.
+            return jax.device_put(np.asarray(x), sharding)
         if jax.process_count() == 1 or not isinstance(x, (jax.Array, np.ndarray, np.generic)):
             # a Python scalar keeps its weak type (as one process would): device_put
             # lays it out on every process's devices
@@ -118,6 +130,19 @@ def _put(tree, sharding):
         return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
 
     return jax.tree_util.tree_map(put, tree)
+
+
+def _host_to_host(x, sharding) -> bool:
+    """Whether this is one process, ``x`` a (strongly typed) array held whole on one of its
+    CPU devices and ``sharding`` lays it out on CPU devices only. (Several processes take
+    the host route of :func:`_put` anyway.)"""
+    if jax.process_count() != 1:
+        return False
+    if not isinstance(x, jax.Array) or getattr(x, "weak_type", False):
+        return False
+    if not x.is_fully_addressable or len(x.devices()) != 1:
+        return False
+    return all(d.platform == "cpu" for d in (*x.devices(), *sharding.device_set))
 
 
 def to_host(tree):

@@ -70,6 +70,27 @@ SCRIPT = textwrap.dedent(
         for mesh in (sharding.batch_mesh(jax.devices()[:1]), None)
     ]
 
+    # one device's array laid out on all four (through a numpy view of its buffer,
+    # attempt 107): each device holds its slice, or the whole; the source donated
+    # afterwards leaves them intact (the view holds the buffer: donation is refused)
+    mesh = sharding.batch_mesh()
+    source = jnp.arange(12 * 5, dtype=jnp.float32).reshape(12, 5) + 1.0
+    expected = np.asarray(source).copy()
+    laid = sharding.put_batch(source, mesh)
+    whole = sharding.put_replicated(source, mesh)
+    scalar = sharding.put_replicated(jnp.asarray(2.0), mesh)
+    jax.block_until_ready(jax.jit(lambda a: a * 0.0, donate_argnums=0)(source))
+    slices = {int(s.device.id): np.asarray(s.data) for s in laid.addressable_shards}
+    layout = {
+        "batch": laid.sharding.spec == sharding.batch_sharding(mesh).spec
+        and all(np.array_equal(slices[d.id], expected[3 * i : 3 * i + 3])
+                for i, d in enumerate(mesh.devices))
+        and np.array_equal(np.asarray(laid), expected),
+        "replicated": len(whole.addressable_shards) == 4
+        and all(np.array_equal(np.asarray(s.data), expected) for s in whole.addressable_shards),
+        "scalar_weak": bool(scalar.weak_type),
+    }
+
     ops = ("all-reduce", "all-gather", "collective-permute", "all-to-all", "reduce-scatter")
     with_collectives, on_every_device = [], 0
     for path in sorted(pathlib.Path(sys.argv[1]).glob("*after_optimizations.txt")):
@@ -89,6 +110,7 @@ SCRIPT = textwrap.dedent(
         ),
         "sharded_programs_seen": on_every_device > 0,
         "programs_with_collectives": with_collectives,
+        "layout": layout,
     }))
     """
 )
@@ -120,6 +142,7 @@ def test_four_host_devices_give_identical_results_and_compile_no_collective(tmp_
         "sweep_identical_to_one_device": True,
         "sharded_programs_seen": True,
         "programs_with_collectives": [],
+        "layout": {"batch": True, "replicated": True, "scalar_weak": True},
     }
 
 
