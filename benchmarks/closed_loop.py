@@ -9,13 +9,15 @@ dt = 1e-3, 5 s roads, float32, every metric accumulated. Rows:
   and the same without metrics (final state only);
 * attempts at B = 1024 (and 8192): each change of docs/PERFORMANCE.md switched off or on;
 * ``--devices N`` runs the batch sharded over N host devices (one per core) instead;
-  the roads are laid out on the devices before the timed calls (``layout_s``: that copy's
-  time on its own), as the one-device rows time roads already on their device;
+  a batch that divides over the devices is laid out on them before the timed calls
+  (``layout_s``: the layout's time on its own), as the one-device rows time roads already
+  on their device; one that does not (B = 1) pads, lays out and drops its padding inside
+  each call, as a user's call does;
 * ``--processes N`` runs it sharded over N local processes (``jax.distributed``, gloo CPU
   collectives), each pinned to one CPU (one XLA thread), one device each: the script
   re-launches itself as the workers (``--worker I --port P``); a barrier before and after
   each timed call, so the wall time covers every process; worker 0 writes the rows. Its
-  roads are laid out before the timed calls too, each process its own devices' slices.
+  roads are laid out as with ``--devices``, each process its own devices' slices.
 
     python benchmarks/closed_loop.py [--quick] [--flag] [--devices N | --processes N]
                                      [--cpu-threads N] [--tag NAME]
@@ -197,17 +199,17 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
     timer = timed_together if PROCESSES else timed
     layout = None
     if DEVICES or PROCESSES:
-        # The roads laid out on the devices once, as the one-device rows time roads already
-        # on their device: a call given one device's array would copy all of it to the
-        # devices at every call (82 MiB at B = 1 024), and that copy, not the closed loop,
-        # is what these rows measured before session 29 (docs/PERFORMANCE.md, attempt 107).
-        # Its time is reported on its own (layout_s). A batch that does not divide is padded
-        # with its last road, as sharded() pads it; the rate counts the roads asked for.
+        # A batch that divides over the devices is laid out on them once, as the one-device
+        # rows time roads already on their device; a call given one device's array used to
+        # copy all of it onto the devices (78 MiB at B = 1 024), so until session 29 these
+        # rows timed that copy as well as the closed loop (docs/PERFORMANCE.md, attempt
+        # 107). The layout's time is reported on its own (layout_s, each process's own, no
+        # barrier). A batch that does not divide (B = 1) is timed as a user's call runs it:
+        # padded, laid out, and the padding dropped on the host, inside the call.
         mesh = sharding.batch_mesh()
-        size = sharding.padded_size(n, mesh)
-        padded = jnp.concatenate([roads, jnp.repeat(roads[-1:], size - n, axis=0)])
-        layout = timer(lambda: sharding.put_batch(padded, mesh), repeats=REPEATS)["wall_s"]
-        roads = sharding.put_batch(padded, mesh)
+        if sharding.padded_size(n, mesh) == n:
+            layout = timed(sharding.put_batch, roads, mesh, repeats=REPEATS)["wall_s"]
+            roads = sharding.put_batch(roads, mesh)
         call = sharding.sharded(fn)
         t_compile = timer(call, roads, repeats=1, warmup=0)["wall_s"]  # first call compiles
         flops = None

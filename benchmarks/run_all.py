@@ -81,7 +81,7 @@ def summary(results: Path = RESULTS) -> str:
     m = (cl or {}).get("machine", {})
     lines.append(
         f"Machine: {m.get('cpu')}, {m.get('cores')} cores, jax {m.get('jax')}, "
-        f"1-min load average at start {m.get('load_average_1min')}, "
+        f"1-min load average when closed_loop.json was written {m.get('load_average_1min')}, "
         f"XLA_FLAGS `{m.get('xla_flags')}`."
     )
     lines.append("")

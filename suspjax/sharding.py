@@ -12,8 +12,9 @@ Nothing here assumes a platform: the mesh is built from ``jax.devices()`` (every
 every process), so the same code runs on host CPUs (``jax.config.update("jax_num_cpu_devices",
 N)`` before the first computation, or ``XLA_FLAGS=--xla_force_host_platform_device_count=N``:
 one device per core), a multi-GPU node, or several hosts after ``jax.distributed.initialize()``.
-On one 2-core CPU, two host devices ran the 1 024-road forward 1.3-1.5x faster than one device
-on XLA's default two-thread pool, which keeps both cores busy too (docs/PERFORMANCE.md, run 27).
+On one 2-core CPU, two host devices (the XLA flag) ran the 1 024-road forward 1.2-1.6x as fast
+as one device on XLA's default two-thread pool in alternated runs, though that keeps both cores
+busy too (docs/PERFORMANCE.md, run 27).
 An array held on one CPU device is laid out on the others from a numpy view of its buffer, not
 copied device to device (attempt 107).
 
@@ -113,9 +114,10 @@ def _put(tree, sharding):
             return x  # already there (a previous sharded call's output): no copy
         if _host_to_host(x, sharding):
             # One CPU device's array to several: jax.device_put copies it device to device
-            # (82 MiB in 70-150 ms here), but from a numpy view of the same buffer it lays
-            # out each device's slice without that copy (< 1 ms). docs/PERFORMANCE.md,
-            # attempt 107. On an accelerator np.asarray would copy to the host and back.
+            # (78 MiB in 70-150 ms here), but from a numpy view of the same buffer the CPU
+            # client takes each device's slice in place when it is aligned (< 1 ms):
+            # docs/PERFORMANCE.md, attempt 107. np.asarray waits for x to be computed. On
+            # an accelerator it would copy to the host and back, so only CPU to CPU.
             return jax.device_put(np.asarray(x), sharding)
         if jax.process_count() == 1 or not isinstance(x, (jax.Array, np.ndarray, np.generic)):
             # a Python scalar keeps its weak type (as one process would): device_put
@@ -133,13 +135,15 @@ def _put(tree, sharding):
 
 
 def _host_to_host(x, sharding) -> bool:
-    """Whether this is one process, ``x`` a (strongly typed) array held whole on one of its
-    CPU devices and ``sharding`` lays it out on CPU devices only. (Several processes take
+    """Whether this is one process, ``x`` a (strongly typed, numpy-typed) array held whole on
+    one of its CPU devices and ``sharding`` lays it out on CPU devices only. (Several processes take
     the host route of :func:`_put` anyway.)"""
     if jax.process_count() != 1:
         return False
     if not isinstance(x, jax.Array) or getattr(x, "weak_type", False):
         return False
+    if jax.dtypes.issubdtype(x.dtype, jax.dtypes.extended):
+        return False  # typed PRNG keys have no numpy form
     if not x.is_fully_addressable or len(x.devices()) != 1:
         return False
     return all(d.platform == "cpu" for d in (*x.devices(), *sharding.device_set))

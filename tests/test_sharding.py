@@ -70,25 +70,48 @@ SCRIPT = textwrap.dedent(
         for mesh in (sharding.batch_mesh(jax.devices()[:1]), None)
     ]
 
-    # one device's array laid out on all four (through a numpy view of its buffer,
-    # attempt 107): each device holds its slice, or the whole; the source donated
-    # afterwards leaves them intact (the view holds the buffer: donation is refused)
+    # one device's array laid out on all four (attempt 107: through a numpy view of its
+    # buffer, which the CPU client takes in place). Each device holds its slice, or the
+    # whole; the slices share the source's buffer; donating the source is refused (the view
+    # holds it), and donating a laid-out array (which JAX then deletes) writes into none of
+    # the others; a weak scalar stays weak and typed PRNG keys (no numpy form) are laid out
+    # as before. Copies, not views, are kept for the checks, so no view of a laid-out array
+    # is alive when it is donated (a view could make the CPU client refuse the donation).
     mesh = sharding.batch_mesh()
-    source = jnp.arange(12 * 5, dtype=jnp.float32).reshape(12, 5) + 1.0
-    expected = np.asarray(source).copy()
+    width = 1024  # slices of 3 x 4 KiB: large enough that the client aliases, not copies
+    source = jnp.arange(12 * width, dtype=jnp.float32).reshape(12, width) + 1.0
+    expected = np.array(source, copy=True)
     laid = sharding.put_batch(source, mesh)
     whole = sharding.put_replicated(source, mesh)
-    scalar = sharding.put_replicated(jnp.asarray(2.0), mesh)
-    jax.block_until_ready(jax.jit(lambda a: a * 0.0, donate_argnums=0)(source))
-    slices = {int(s.device.id): np.asarray(s.data) for s in laid.addressable_shards}
+    shares = sorted(s.data.unsafe_buffer_pointer() - source.unsafe_buffer_pointer()
+                    for s in laid.addressable_shards)
+    batch_ok = all(
+        np.array_equal(np.array(s.data, copy=True), expected[3 * i : 3 * i + 3])
+        for s in laid.addressable_shards
+        for i in [list(mesh.devices).index(s.device)]
+    )
+    replicated_ok = len(whole.addressable_shards) == 4 and all(
+        np.array_equal(np.array(s.data, copy=True), expected) for s in whole.addressable_shards
+    )
+    donate = jax.jit(lambda a: a * 0.0 - 5.0, donate_argnums=0)
+    jax.block_until_ready(donate(source))
+    refused = not source.is_deleted()
+    jax.block_until_ready(donate(laid))
+    intact = bool(np.array_equal(np.array(source, copy=True), expected)
+                  and np.array_equal(np.array(whole, copy=True), expected))
+    jax.block_until_ready(donate(whole))
+    intact = intact and bool(np.array_equal(np.array(source, copy=True), expected))
+    keys = jax.random.split(jax.random.key(0), 12)
+    laid_keys = sharding.put_batch(keys, mesh)
     layout = {
-        "batch": laid.sharding.spec == sharding.batch_sharding(mesh).spec
-        and all(np.array_equal(slices[d.id], expected[3 * i : 3 * i + 3])
-                for i, d in enumerate(mesh.devices))
-        and np.array_equal(np.asarray(laid), expected),
-        "replicated": len(whole.addressable_shards) == 4
-        and all(np.array_equal(np.asarray(s.data), expected) for s in whole.addressable_shards),
-        "scalar_weak": bool(scalar.weak_type),
+        "batch": bool(batch_ok),
+        "replicated": bool(replicated_ok),
+        "shares_buffer": shares == [i * 3 * width * 4 for i in range(4)],
+        "source_donation_refused": refused,
+        "others_intact_after_donations": intact,
+        "scalar_weak": bool(sharding.put_replicated(jnp.asarray(2.0), mesh).weak_type),
+        "keys": bool(np.array_equal(jax.random.key_data(laid_keys), jax.random.key_data(keys)))
+        and len(laid_keys.addressable_shards) == 4,
     }
 
     ops = ("all-reduce", "all-gather", "collective-permute", "all-to-all", "reduce-scatter")
@@ -142,7 +165,15 @@ def test_four_host_devices_give_identical_results_and_compile_no_collective(tmp_
         "sweep_identical_to_one_device": True,
         "sharded_programs_seen": True,
         "programs_with_collectives": [],
-        "layout": {"batch": True, "replicated": True, "scalar_weak": True},
+        "layout": {
+            "batch": True,
+            "replicated": True,
+            "shares_buffer": True,
+            "source_donation_refused": True,
+            "others_intact_after_donations": True,
+            "scalar_weak": True,
+            "keys": True,
+        },
     }
 
 
