@@ -10,9 +10,10 @@ dt = 1e-3, 5 s roads, float32, every metric accumulated. Rows:
 * attempts at B = 1024 (and 8192): each change of docs/PERFORMANCE.md switched off or on;
 * ``--devices N`` runs the batch sharded over N host devices (one per core) instead;
   a batch that divides over the devices is laid out on them before the timed calls
-  (``layout_s``: the layout's time on its own), as the one-device rows time roads already
-  on their device; one that does not (B = 1) pads, lays out and drops its padding inside
-  each call, as a user's call does;
+  (``layout_s``: the layout's time on its own; ``copy_s``: ``jax.device_put``'s copy of the
+  one-device batch, which these rows timed in each call until session 29), as the one-device
+  rows time roads already on their device; one that does not (B = 1) pads, lays out and
+  drops its padding inside each call, as a user's call does;
 * ``--processes N`` runs it sharded over N local processes (``jax.distributed``, gloo CPU
   collectives), each pinned to one CPU (one XLA thread), one device each: the script
   re-launches itself as the workers (``--worker I --port P``); a barrier before and after
@@ -197,7 +198,7 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
     batch runs block after block; XLA's cost analysis counts a loop body once)."""
     n = roads.shape[0]
     timer = timed_together if PROCESSES else timed
-    layout = None
+    layout = copy = None
     if DEVICES or PROCESSES:
         # A batch that divides over the devices is laid out on them once, as the one-device
         # rows time roads already on their device; a call given one device's array used to
@@ -209,6 +210,9 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
         mesh = sharding.batch_mesh()
         if sharding.padded_size(n, mesh) == n:
             layout = timed(sharding.put_batch, roads, mesh, repeats=REPEATS)["wall_s"]
+            if DEVICES:  # what the rows used to time in each call: JAX's device-to-device copy
+                to_devices = sharding.batch_sharding(mesh)
+                copy = timed(jax.device_put, roads, to_devices, repeats=REPEATS)["wall_s"]
             roads = sharding.put_batch(roads, mesh)
         call = sharding.sharded(fn)
         t_compile = timer(call, roads, repeats=1, warmup=0)["wall_s"]  # first call compiles
@@ -241,6 +245,7 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
         **(flops or {}),
         **({"memory": memory} if memory else {}),
         **({"layout_s": layout} if layout is not None else {}),
+        **({"copy_s": copy} if copy is not None else {}),
         **({"walls": t["walls"], "cpus": t["cpus"]} if PROCESSES else {}),
         **extra,
     }
@@ -250,7 +255,8 @@ def measure(label: str, fn, roads, flops_batch=None, **extra) -> dict:
         f"{label:44s} B={n:5d} compile {t_compile:5.2f} s  "
         f"{row['road_steps_per_s'] / 1e6:7.3f} M/s wall  "
         f"{row['road_steps_per_cpu_s'] / 1e6:7.3f} M/cpu-s"
-        + (f"  (laying out the roads: {layout * 1e3:.1f} ms)" if layout is not None else ""),
+        + (f"  (laying out the roads: {layout * 1e3:.1f} ms)" if layout is not None else "")
+        + (f" (jax.device_put's copy: {copy * 1e3:.0f} ms)" if copy is not None else ""),
         flush=True,
     )
     return row
@@ -378,6 +384,7 @@ COLUMNS = [
     ("road_steps_per_cpu_s", "road-steps/CPU-s"),
     ("flops_per_road_step", "flops/step"),
     ("layout_s", "roads laid out s"),
+    ("copy_s", "jax.device_put s"),
 ]
 
 

@@ -88,6 +88,15 @@ def summary(results: Path = RESULTS) -> str:
     lines.append("| measurement | B | road-steps/s (wall) | road-steps/CPU-s | compile s | note |")
     lines.append("|---|---|---|---|---|---|")
 
+    def layout(row):
+        # a sharded row's roads laid out before its timed calls (absent before session 29,
+        # whose rows copied them in each call), and the copy that used to be timed
+        laid, copy = row.get("layout_s"), row.get("copy_s")
+        if laid is None:
+            return ""
+        note = f"roads laid out first ({laid * 1e3:.1f} ms)"
+        return note if copy is None else f"{note}; copied device to device {copy * 1e3:.0f} ms"
+
     def add(label, row, note=""):
         lines.append(
             f"| {label} | {row.get('B', '–')} | {fmt(row.get('road_steps_per_s'))} | "
@@ -104,18 +113,16 @@ def summary(results: Path = RESULTS) -> str:
                 add(f"closed loop: {r['row']}", r, extra)
     if dev:
         for r in dev["rows"]:
-            laid = r.get("layout_s")  # absent before session 29: the copy was in each call
-            note = "" if laid is None else f"roads laid out first ({laid * 1e3:.1f} ms)"
-            add("closed loop: fast, sharded over 2 host devices (1 per core)", r, note)
+            add("closed loop: fast, sharded over 2 host devices (1 per core)", r, layout(r))
     if one:
         for r in one["rows"]:
             if r.get("section") == "forward" and r["row"] == "fast":
                 add("closed loop: fast, one XLA CPU thread (--cpu-threads 1)", r)
     if procs:
         for r in procs["rows"]:
-            laid = r.get("layout_s")
-            note = "" if laid is None else f"roads laid out first ({laid * 1e3:.1f} ms)"
-            add("closed loop: fast, 2 processes (jax.distributed), 1 pinned core each", r, note)
+            add(
+                "closed loop: fast, 2 processes (jax.distributed), 1 pinned core each", r, layout(r)
+            )
     if cl and nf:
         base = {r["B"]: r for r in cl["rows"] if r["row"] == "fast"}
         for r in nf["rows"]:

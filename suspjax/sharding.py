@@ -114,7 +114,7 @@ def _put(tree, sharding):
             return x  # already there (a previous sharded call's output): no copy
         if _host_to_host(x, sharding):
             # One CPU device's array to several: jax.device_put copies it device to device
-            # (78 MiB in 70-150 ms here), but from a numpy view of the same buffer the CPU
+            # (78 MiB in 87 ms: run 27's copy_s), but from a numpy view of the same buffer the CPU
             # client takes each device's slice in place when it is aligned (< 1 ms):
             # docs/PERFORMANCE.md, attempt 107. np.asarray waits for x to be computed. On
             # an accelerator it would copy to the host and back, so only CPU to CPU.
@@ -144,7 +144,7 @@ def _host_to_host(x, sharding) -> bool:
         return False
     if jax.dtypes.issubdtype(x.dtype, jax.dtypes.extended):
         return False  # typed PRNG keys have no numpy form
-    if not x.is_fully_addressable or len(x.devices()) != 1:
+    if len(x.devices()) != 1:
         return False
     return all(d.platform == "cpu" for d in (*x.devices(), *sharding.device_set))
 

@@ -85,10 +85,9 @@ SCRIPT = textwrap.dedent(
     whole = sharding.put_replicated(source, mesh)
     shares = sorted(s.data.unsafe_buffer_pointer() - source.unsafe_buffer_pointer()
                     for s in laid.addressable_shards)
+    slices = {s.device: np.array(s.data, copy=True) for s in laid.addressable_shards}
     batch_ok = all(
-        np.array_equal(np.array(s.data, copy=True), expected[3 * i : 3 * i + 3])
-        for s in laid.addressable_shards
-        for i in [list(mesh.devices).index(s.device)]
+        np.array_equal(slices[d], expected[3 * i : 3 * i + 3]) for i, d in enumerate(mesh.devices)
     )
     replicated_ok = len(whole.addressable_shards) == 4 and all(
         np.array_equal(np.array(s.data, copy=True), expected) for s in whole.addressable_shards
