@@ -3,8 +3,9 @@
 For the tuning loss of ``benchmarks/gradient.py`` (front axle, thesis FLC, every group free)
 with ``suspjax.fast.make_loss``'s defaults (what ``python -m suspjax.tune`` runs), at
 B = 16, 64, 128, 256, 1024 roads × 3 s: the forward (cost only) and the value-and-gradient,
-timed alternately (minimum CPU s), and for each program what XLA's optimised HLO executes
-per call — kernel launches, elementwise operations and bytes moved (each kernel's operands
+timed alternately (minimum CPU s, whose ratio is ``measured_ratio``; the minimum wall s
+beside it, ``wall_ratio``), and for each program what XLA's optimised HLO executes per
+call — kernel launches, elementwise operations and bytes moved (each kernel's operands
 read and output written, ``hlo_profile.Hlo.traffic``: an upper bound on memory traffic),
 loop bodies weighted by their trip counts (a loop's condition is not counted) — and its XLA
 temporaries (MiB). The counted ratios say what bounds the measured one: at small batches
@@ -12,6 +13,16 @@ the step is bound by launches; at wide ones the time ratio stays above the opera
 (the gradient's kernels cost more per operation) and near the bytes ratio with XLA's
 default fusion (XLA's fusion decisions change the counts: attempt 65; docs/PERFORMANCE.md,
 runs 10 and 14).
+
+``--devices N`` runs both programs sharded over N host devices in one process (one per
+core, ``sharding.sharded``; the roads laid out on the devices before the timed calls, as
+``closed_loop.py --devices`` does): each device returns its slice's mean cost (and its
+gradient), averaged on the host (the slices are equal), so neither program holds a
+collective. The rows then time wall seconds (``measured_ratio`` is the wall ratio; the CPU
+seconds sum both cores), check that the averaged cost and gradient equal one device's
+(float32, relative 1e-4 of each leaf's largest entry) and leave the counted columns out (the
+per-device programs are compiled inside ``sharding.sharded``). Every batch must divide over
+the N devices (N = 2 or 4 with the batches above).
 
 ``--xla-flags "A;B"`` repeats the whole measurement in fresh processes with each extra
 ``XLA_FLAGS`` setting (XLA reads its flags once per process), alternating with the default.
@@ -21,7 +32,7 @@ process. With several rounds the table gives, beside the fastest round's row, th
 each round's gradient / forward (both timed in one process, so a process that runs slow
 slows both: on a noisy machine the steadier comparison; docs/PERFORMANCE.md, run 14).
 
-    python benchmarks/gradient_scaling.py [--quick] [--cpu-threads N] [--rounds N]
+    python benchmarks/gradient_scaling.py [--quick] [--cpu-threads N] [--devices N] [--rounds N]
                                           [--xla-flags "FLAGS;FLAGS"] [--against DIR]
 """
 
@@ -48,8 +59,11 @@ from _common import (  # noqa: I001
 
 ARGS = sys.argv[1:]
 # before the launcher starts any worker
-exit_on_help(ARGS, __doc__, {"--rounds": 1, "--xla-flags": 1, "--against": 1, "--worker": 0})
+exit_on_help(
+    ARGS, __doc__, {"--rounds": 1, "--xla-flags": 1, "--against": 1, "--devices": 1, "--worker": 0}
+)
 WORKER = "--worker" in ARGS
+DEVICES = int_option(ARGS, "--devices")
 ROUNDS = int_option(ARGS, "--rounds") or 1
 if "--xla-flags" in ARGS and ARGS.index("--xla-flags") + 1 >= len(ARGS):
     sys.exit('--xla-flags: give the extra XLA_FLAGS of each variant, ";"-separated')
@@ -88,7 +102,8 @@ def _report(variants, results):
         runs = results[(code, flags)]
         for i in range(len(runs[0]["rows"])):
             # the round whose gradient ran fastest at this batch
-            best = min((r["rows"][i] for r in runs), key=lambda r: r["gradient_cpu_s"])
+            clock = "gradient_wall_s" if DEVICES else "gradient_cpu_s"
+            best = min((r["rows"][i] for r in runs), key=lambda r: r[clock])
             median = statistics.median(r["rows"][i]["measured_ratio"] for r in runs)
             rows.append(
                 {"suspjax": code, "xla_flags": flags or "(defaults)", **best, "median": median}
@@ -100,10 +115,13 @@ def _report(variants, results):
                 ("suspjax", "suspjax"),
                 ("xla_flags", "XLA_FLAGS"),
                 ("B", "B"),
+                ("forward_wall_s", "forward wall s"),
+                ("gradient_wall_s", "gradient wall s"),
                 ("forward_cpu_s", "forward s"),
                 ("gradient_cpu_s", "gradient s"),
                 ("measured_ratio", "measured"),
                 ("median", "median of rounds"),
+                ("wall_ratio", "wall ratio"),
                 ("launches_ratio", "launches"),
                 ("ops_ratio", "operations"),
                 ("traffic_ratio", "traffic"),
@@ -115,7 +133,7 @@ def _report(variants, results):
     )
     first = results[variants[0]][0]
     write_json(
-        "gradient_scaling" + first["threads_suffix"],
+        "gradient_scaling" + (f"_{DEVICES}dev" if DEVICES else "") + first["threads_suffix"],
         {
             "machine": first["machine"],
             "options": first["options"],
@@ -132,7 +150,7 @@ def _report(variants, results):
 if __name__ == "__main__" and not WORKER:  # the launcher: no JAX here
     sys.exit(_launch())
 
-OPTS = setup(ARGS)
+OPTS = setup(ARGS, devices=DEVICES)
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -141,7 +159,7 @@ from gradient import DT, SPEC, TUNABLE, VEHICLE, roads  # noqa: E402
 from hlo_profile import _FREE, _KERNELS, INSTRUCTION, Hlo, _elements  # noqa: E402
 
 import suspjax  # noqa: E402
-from suspjax import fast  # noqa: E402
+from suspjax import fast, sharding  # noqa: E402
 
 BATCHES = (16, 256, 1024) if OPTS["quick"] else (16, 64, 128, 256, 1024)
 DURATION = 3.0
@@ -188,10 +206,70 @@ def _entry(text: str) -> str:
     return re.search(r"^ENTRY %?([\w.\-]+)", text, re.M).group(1)
 
 
+def _lead(tree):
+    return jax.tree_util.tree_map(lambda x: x[None], tree)
+
+
+def measure_sharded(batch_size: int, loss, raw, batch) -> dict:
+    """``--devices``: the forward and the value-and-gradient sharded over the host devices
+    (module docstring), timed alternately in wall seconds, and the gradient checked against
+    one device's."""
+    mesh = sharding.batch_mesh()
+    if sharding.padded_size(batch_size, mesh) != batch_size:
+        raise SystemExit(f"--devices {DEVICES}: B = {batch_size} does not divide over them")
+    value_and_grad = jax.value_and_grad(lambda p, r: loss(p, r)[0])
+    forward = sharding.sharded(lambda r, p: _lead(loss(p, r)[0]))
+    gradient = sharding.sharded(lambda r, p: _lead(value_and_grad(p, r)))
+    laid_out = sharding.put_batch(batch, mesh)
+    calls = {"forward": lambda: forward(laid_out, raw), "gradient": lambda: gradient(laid_out, raw)}
+    row = {"B": batch_size, "duration_s": DURATION, "devices": DEVICES}
+    for name, f in calls.items():
+        t0 = time.perf_counter()
+        block(f())  # compiles
+        row[f"{name}_compile_s"] = time.perf_counter() - t0
+    best = {name: float("inf") for name in calls}
+    cpu = dict(best)
+    for _ in range(REPEATS):
+        for name, f in calls.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            block(f())
+            best[name] = min(best[name], time.perf_counter() - t0)
+            cpu[name] = min(cpu[name], time.process_time() - c0)
+    # the devices' costs and gradients averaged on the host against one device's whole batch
+    # (an all-zero leaf is compared on the scale of the whole gradient)
+    averaged = jax.tree_util.tree_map(
+        lambda g: g.mean(axis=0), sharding.to_host(calls["gradient"]())
+    )
+    one = jax.device_get(jax.jit(value_and_grad)(raw, batch))
+    largest = max(float(abs(b).max()) for b in jax.tree_util.tree_leaves(one[1]))
+    for a, b in zip(
+        jax.tree_util.tree_leaves(averaged), jax.tree_util.tree_leaves(one), strict=True
+    ):
+        scale = max(float(abs(b).max()), 1e-6 * largest, 1e-30)
+        if float(abs(a - b).max()) > 1e-4 * scale:
+            raise SystemExit(
+                f"B = {batch_size}: the sharded cost or gradient differs from one device's"
+            )
+    row.update(
+        forward_wall_s=best["forward"],
+        gradient_wall_s=best["gradient"],
+        forward_cpu_s=cpu["forward"],
+        gradient_cpu_s=cpu["gradient"],
+        measured_ratio=best["gradient"] / best["forward"],
+        wall_ratio=best["gradient"] / best["forward"],
+        cpu_ratio=cpu["gradient"] / cpu["forward"],
+        forward_road_steps_per_s=batch_size * DURATION / DT / best["forward"],
+    )
+    print(row, file=sys.stderr, flush=True)
+    return row
+
+
 def measure(batch_size: int) -> dict:
     batch = roads(batch_size, DURATION)
     loss = fast.make_loss(fast.front_axle(), fast.fuzzy_controller(), TUNABLE, VEHICLE, DT, SPEC)
     raw = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), TUNABLE.raw)
+    if DEVICES:
+        return measure_sharded(batch_size, loss, raw, batch)
     programs = {
         "forward": jax.jit(lambda p, r: loss(p, r)[0]),
         "gradient": jax.jit(jax.value_and_grad(lambda p, r: loss(p, r)[0])),
@@ -209,14 +287,19 @@ def measure(batch_size: int) -> dict:
         # XLA's temporaries: for the gradient, mostly what the adjoint stores per step
         row[f"{name}_temp_MiB"] = compiled[name].memory_analysis().temp_size_in_bytes / 2**20
     best = {name: float("inf") for name in compiled}
+    wall = dict(best)
     for f in compiled.values():
         block(f(raw, batch))
     for _ in range(REPEATS):
         for name, f in compiled.items():
-            c0 = time.process_time()
+            t0, c0 = time.perf_counter(), time.process_time()
             block(f(raw, batch))
             best[name] = min(best[name], time.process_time() - c0)
+            wall[name] = min(wall[name], time.perf_counter() - t0)
     row.update(
+        forward_wall_s=wall["forward"],
+        gradient_wall_s=wall["gradient"],
+        wall_ratio=wall["gradient"] / wall["forward"],
         forward_cpu_s=best["forward"],
         gradient_cpu_s=best["gradient"],
         measured_ratio=best["gradient"] / best["forward"],

@@ -32,6 +32,7 @@ JOBS = [
     ("gradient.py", []),
     ("gradient.py", ["--cpu-threads", "1"]),
     ("gradient_scaling.py", ["--cpu-threads", "1"]),
+    ("gradient_scaling.py", ["--devices", "2"]),
     ("tuning.py", []),
     ("derivative_free.py", []),
     ("evaluation.py", []),
@@ -71,6 +72,7 @@ def summary(results: Path = RESULTS) -> str:
     one, procs = load("closed_loop_1thread"), load("closed_loop_2proc")
     grad_one = load("gradient_1thread")
     scaling = load("gradient_scaling_1thread") or load("gradient_scaling")
+    scaling_dev = load("gradient_scaling_2dev")
     scoring = load("evaluation")
     building = load("build")
     compiling = load("tuning_compile")
@@ -184,6 +186,19 @@ def summary(results: Path = RESULTS) -> str:
                 f"| {r['xla_flags']} | {r['B']} × {r['duration_s']:.0f} | "
                 f"{r['measured_ratio']:.2f} | {r['launches_ratio']:.2f} | "
                 f"{r['ops_ratio']:.2f} | {r['gradient_ns_per_launch']:.0f} |"
+            )
+        lines.append("")
+    if scaling_dev:
+        lines.append(
+            "| gradient against the batch, sharded over 2 host devices | B × s | "
+            "grad / forward (wall) | forward wall s | gradient wall s | forward road-steps/s |"
+        )
+        lines.append("|---|---|---|---|---|---|")
+        for r in scaling_dev["rows"]:
+            lines.append(
+                f"| {r['xla_flags']} | {r['B']} × {r['duration_s']:.0f} | "
+                f"{r['measured_ratio']:.2f} | {fmt(r['forward_wall_s'])} | "
+                f"{fmt(r['gradient_wall_s'])} | {fmt(r['forward_road_steps_per_s'])} |"
             )
         lines.append("")
     if tun:

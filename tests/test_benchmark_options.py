@@ -78,6 +78,7 @@ ACCEPTED = [
     ("build.py", "--quick", "--cpu-threads", "1", "--worker", "configs/front_axle.yaml"),
     ("evaluation.py", "--quick", "--cpu-threads", "1", "--worker", "per entry"),
     ("gradient_scaling.py", "--quick", "--cpu-threads", "1", "--worker"),
+    ("gradient_scaling.py", "--quick", "--devices", "2", "--worker"),
     ("tuning_compile.py", "--quick", "--cpu-threads", "1", "--worker"),
 ]
 
