@@ -113,6 +113,27 @@ SCRIPT = textwrap.dedent(
         and len(laid_keys.addressable_shards) == 4,
     }
 
+    # a gradient over a sharded batch, with no collective: each device returns its slice's
+    # mean cost and gradient (a leading axis of one), the host averages them (equal slices;
+    # benchmarks/gradient_scaling.py --devices). 12 roads: 3 per device, no padding.
+    qc = quarter_car().default_params()
+    grad_roads = 0.01 * jax.random.normal(jax.random.PRNGKey(2), (12, 101, 1))
+
+    def mean_cost(damping, roads):
+        result = fast.simulate(fast.quarter_car(), qc, fast.skyhook(), SkyhookParams(damping),
+                               roads, 1e-3, metrics=False, cost=spec)
+        return jnp.mean(result.cost["total"])
+
+    per_device = sharding.sharded(lambda r, c: jax.tree_util.tree_map(
+        lambda x: x[None], jax.value_and_grad(mean_cost)(c, r)))
+    value, grad = sharding.to_host(per_device(grad_roads, jnp.asarray(1500.0)))
+    want_value, want_grad = jax.value_and_grad(mean_cost)(jnp.asarray(1500.0), grad_roads)
+    sharded_gradient = bool(
+        value.shape == (4,) and np.isfinite(want_grad) and float(want_grad) != 0.0
+        and np.allclose(value.mean(), want_value, rtol=1e-12, atol=0)
+        and np.allclose(grad.mean(), want_grad, rtol=1e-12, atol=0)
+    )
+
     ops = ("all-reduce", "all-gather", "collective-permute", "all-to-all", "reduce-scatter")
     with_collectives, on_every_device = [], 0
     for path in sorted(pathlib.Path(sys.argv[1]).glob("*after_optimizations.txt")):
@@ -133,6 +154,7 @@ SCRIPT = textwrap.dedent(
         "sharded_programs_seen": on_every_device > 0,
         "programs_with_collectives": with_collectives,
         "layout": layout,
+        "sharded_gradient_equals_one_device": sharded_gradient,
     }))
     """
 )
@@ -173,6 +195,7 @@ def test_four_host_devices_give_identical_results_and_compile_no_collective(tmp_
             "scalar_weak": True,
             "keys": True,
         },
+        "sharded_gradient_equals_one_device": True,
     }
 
 
