@@ -246,9 +246,11 @@ def measure_sharded(batch_size: int, loss, raw, batch) -> dict:
         jax.tree_util.tree_leaves(averaged), jax.tree_util.tree_leaves(one), strict=True
     ):
         scale = max(float(abs(b).max()), 1e-6 * largest, 1e-30)
-        if float(abs(a - b).max()) > 1e-4 * scale:
+        # not "> tolerance": a NaN difference (a diverged road's infinite cost) must fail too
+        if not float(abs(a - b).max()) <= 1e-4 * scale:
             raise SystemExit(
-                f"B = {batch_size}: the sharded cost or gradient differs from one device's"
+                f"B = {batch_size}: the sharded cost or gradient differs from one device's "
+                "or is not finite"
             )
     row.update(
         forward_wall_s=best["forward"],

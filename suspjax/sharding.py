@@ -195,7 +195,12 @@ def sharded(
     leaves share one leading batch axis (split over the devices), the others are replicated.
     Every output leaf must have that leading batch axis (per-road metrics, costs ...); a
     scalar summary (a batch mean) belongs outside, on the host (:func:`to_host` first: a
-    reduction over the split axis on the devices is an all-reduce). The returned callable
+    reduction over the split axis on the devices is an all-reduce). A mean's gradient can
+    be taken so too: ``fn`` returns its slice's mean and gradient with a leading axis of
+    one (one entry per device) and the host averages the entries; that needs a batch that
+    divides over the devices (equal slices, no padding: a padded batch would count its last
+    entry again, and the host's drop of the padding would not apply to per-device entries;
+    tests/test_sharding.py, docs/PERFORMANCE.md's Scale section). The returned callable
     pads the batch to a multiple of the device count and runs; its results are global arrays
     split over the devices when the batch divides, else numpy arrays with the padding dropped
     on the host (module docstring: why not on the devices). Compiled once per shape.
