@@ -238,15 +238,24 @@ def alternate(programs: dict, calls: int, clock=time.perf_counter) -> tuple[dict
     warm-up call each, ``calls`` rounds call every program once in turn. Returns each key's
     minimum time (``clock``: wall by default, ``time.process_time`` for CPU) and its output,
     so what the process and the machine do to all of them cancels."""
-    best = dict.fromkeys(programs, float("inf"))
+    (best,), out = alternate_clocks(programs, calls, (clock,))
+    return best, out
+
+
+def alternate_clocks(programs: dict, calls: int, clocks) -> tuple[tuple[dict, ...], dict]:
+    """:func:`alternate` read on several ``clocks`` at once (e.g. ``(time.perf_counter,
+    time.process_time)``): each key's minimum under each clock, one dict per clock, and its
+    output."""
+    best = tuple(dict.fromkeys(programs, float("inf")) for _ in clocks)
     out = {}
     for fn, args in programs.values():
         block(fn(*args))
     for _ in range(calls):
         for key, (fn, args) in programs.items():
-            t0 = clock()
+            starts = [clock() for clock in clocks]
             out[key] = block(fn(*args))
-            best[key] = min(best[key], clock() - t0)
+            for b, clock, t0 in zip(best, clocks, starts, strict=True):
+                b[key] = min(b[key], clock() - t0)
     return best, out
 
 

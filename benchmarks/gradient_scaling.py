@@ -154,7 +154,7 @@ OPTS = setup(ARGS, devices=DEVICES)
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-from _common import block, machine, threads_suffix  # noqa: E402
+from _common import alternate_clocks, block, machine, threads_suffix  # noqa: E402
 from gradient import DT, SPEC, TUNABLE, VEHICLE, roads  # noqa: E402
 from hlo_profile import _FREE, _KERNELS, INSTRUCTION, Hlo, _elements  # noqa: E402
 
@@ -221,25 +221,16 @@ def measure_sharded(batch_size: int, loss, raw, batch) -> dict:
     forward = sharding.sharded(lambda r, p: _lead(loss(p, r)[0]))
     gradient = sharding.sharded(lambda r, p: _lead(value_and_grad(p, r)))
     laid_out = sharding.put_batch(batch, mesh)
-    calls = {"forward": lambda: forward(laid_out, raw), "gradient": lambda: gradient(laid_out, raw)}
+    programs = {"forward": (forward, (laid_out, raw)), "gradient": (gradient, (laid_out, raw))}
     row = {"B": batch_size, "duration_s": DURATION, "devices": DEVICES}
-    for name, f in calls.items():
+    for name, (fn, args) in programs.items():
         t0 = time.perf_counter()
-        block(f())  # compiles
+        block(fn(*args))  # compiles
         row[f"{name}_compile_s"] = time.perf_counter() - t0
-    best = {name: float("inf") for name in calls}
-    cpu = dict(best)
-    for _ in range(REPEATS):
-        for name, f in calls.items():
-            t0, c0 = time.perf_counter(), time.process_time()
-            block(f())
-            best[name] = min(best[name], time.perf_counter() - t0)
-            cpu[name] = min(cpu[name], time.process_time() - c0)
+    (best, cpu), out = alternate_clocks(programs, REPEATS, (time.perf_counter, time.process_time))
     # the devices' costs and gradients averaged on the host against one device's whole batch
     # (an all-zero leaf is compared on the scale of the whole gradient)
-    averaged = jax.tree_util.tree_map(
-        lambda g: g.mean(axis=0), sharding.to_host(calls["gradient"]())
-    )
+    averaged = jax.tree_util.tree_map(lambda g: g.mean(axis=0), sharding.to_host(out["gradient"]))
     one = jax.device_get(jax.jit(value_and_grad)(raw, batch))
     largest = max(float(abs(b).max()) for b in jax.tree_util.tree_leaves(one[1]))
     for a, b in zip(
@@ -288,16 +279,11 @@ def measure(batch_size: int) -> dict:
         row[f"{name}_MiB_moved"] = moved / 2**20
         # XLA's temporaries: for the gradient, mostly what the adjoint stores per step
         row[f"{name}_temp_MiB"] = compiled[name].memory_analysis().temp_size_in_bytes / 2**20
-    best = {name: float("inf") for name in compiled}
-    wall = dict(best)
-    for f in compiled.values():
-        block(f(raw, batch))
-    for _ in range(REPEATS):
-        for name, f in compiled.items():
-            t0, c0 = time.perf_counter(), time.process_time()
-            block(f(raw, batch))
-            best[name] = min(best[name], time.process_time() - c0)
-            wall[name] = min(wall[name], time.perf_counter() - t0)
+    (wall, best), _ = alternate_clocks(
+        {name: (f, (raw, batch)) for name, f in compiled.items()},
+        REPEATS,
+        (time.perf_counter, time.process_time),
+    )
     row.update(
         forward_wall_s=wall["forward"],
         gradient_wall_s=wall["gradient"],

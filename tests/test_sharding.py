@@ -130,12 +130,14 @@ SCRIPT = textwrap.dedent(
     want_value, want_grad = jax.value_and_grad(mean_cost)(jnp.asarray(1500.0), grad_roads)
     # each device's entry is its own slice's (mesh order: jax.devices()), and their mean the
     # whole batch's
-    slices = [jax.value_and_grad(mean_cost)(jnp.asarray(1500.0), grad_roads[3 * i : 3 * i + 3])
-              for i in range(4)]
+    per_slice = [
+        jax.value_and_grad(mean_cost)(jnp.asarray(1500.0), grad_roads[3 * i : 3 * i + 3])
+        for i in range(4)
+    ]
     sharded_gradient = bool(
         value.shape == (4,) and np.isfinite(want_grad) and float(want_grad) != 0.0
-        and np.allclose(value, [v for v, _ in slices], rtol=1e-12, atol=0)
-        and np.allclose(grad, [g for _, g in slices], rtol=1e-12, atol=0)
+        and np.allclose(value, [v for v, _ in per_slice], rtol=1e-12, atol=0)
+        and np.allclose(grad, [g for _, g in per_slice], rtol=1e-12, atol=0)
         and np.allclose(value.mean(), want_value, rtol=1e-12, atol=0)
         and np.allclose(grad.mean(), want_grad, rtol=1e-12, atol=0)
     )
