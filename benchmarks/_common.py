@@ -65,6 +65,17 @@ def against_option(argv) -> str | None:
     return os.path.abspath(value)
 
 
+def xla_flags_option(argv) -> list[str]:
+    """The extra ``XLA_FLAGS`` settings after ``--xla-flags`` (``";"``-separated, one per
+    variant), ``[]`` when absent; a missing value exits with a message naming the option."""
+    if "--xla-flags" not in argv:
+        return []
+    i = argv.index("--xla-flags") + 1
+    if i >= len(argv):
+        raise SystemExit('--xla-flags: give the extra XLA_FLAGS of each variant, ";"-separated')
+    return [f.strip() for f in argv[i].split(";") if f.strip()]
+
+
 def commit_of(path: str) -> str:
     """The short commit of the git checkout at ``path`` (``path`` itself where it is none)."""
     import subprocess

@@ -55,6 +55,7 @@ from _common import (  # noqa: I001
     table,
     without,
     write_json,
+    xla_flags_option,
 )
 
 ARGS = sys.argv[1:]
@@ -65,13 +66,7 @@ exit_on_help(
 WORKER = "--worker" in ARGS
 DEVICES = int_option(ARGS, "--devices")
 ROUNDS = int_option(ARGS, "--rounds") or 1
-if "--xla-flags" in ARGS and ARGS.index("--xla-flags") + 1 >= len(ARGS):
-    sys.exit('--xla-flags: give the extra XLA_FLAGS of each variant, ";"-separated')
-EXTRA = (
-    [f.strip() for f in ARGS[ARGS.index("--xla-flags") + 1].split(";") if f.strip()]
-    if "--xla-flags" in ARGS
-    else []
-)
+EXTRA = xla_flags_option(ARGS)
 AGAINST = against_option(ARGS)
 
 

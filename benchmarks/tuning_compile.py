@@ -14,9 +14,14 @@ in ``DIR`` (e.g. a ``git worktree`` of an earlier commit) alternates with this c
 same run (each round switching which goes first; every worker checks which ``suspjax`` it
 imported), and the largest relative difference of the two steps' updated parameters is
 printed. Each checkout is labelled by its commit; the JSON holds every process's figures.
+``--xla-flags "A;B"`` also runs each checkout with each extra ``XLA_FLAGS`` setting (XLA reads
+its flags once per process: a process-wide option such as one of XLA:CPU's
+``--xla_backend_extra_options``, which ``jax.jit``'s ``compiler_options`` cannot set): the
+variants take turns process by process (their order reversed each round), and the script
+prints how far each variant's updated parameters are from the first variant's.
 
     python benchmarks/tuning_compile.py [--quick] [--rounds N] [--against DIR]
-                                        [--cpu-threads N]
+                                        [--xla-flags "FLAGS;FLAGS"] [--cpu-threads N]
 """
 
 from __future__ import annotations
@@ -37,20 +42,22 @@ from _common import (  # noqa: I001
     table,
     without,
     write_json,
+    xla_flags_option,
 )
 
 ARGS = sys.argv[1:]
 # before the launcher starts any worker
-exit_on_help(ARGS, __doc__, {"--rounds": 1, "--against": 1, "--worker": 0})
+exit_on_help(ARGS, __doc__, {"--rounds": 1, "--against": 1, "--xla-flags": 1, "--worker": 0})
 WORKER = "--worker" in ARGS
 ROUNDS = int_option(ARGS, "--rounds") or (1 if "--quick" in ARGS else 3)
+EXTRA = xla_flags_option(ARGS)
 PHASES = ("trace_s", "lower_s", "xla_s", "total_s")
 PARTS = ("closure_convert_s", "eval_shape_s", "sampler_xla_s")
 
 
 def _launch() -> int:
     against = against_option(ARGS)
-    passed = without(without(ARGS, "--rounds"), "--against")
+    passed = without(without(without(ARGS, "--rounds"), "--against"), "--xla-flags")
     # this checkout: the suspjax this interpreter imports (an editable install when the
     # benchmarks run from a copy), located without importing it
     import importlib.util
@@ -59,15 +66,23 @@ def _launch() -> int:
     codes = {f"this checkout ({commit_of(here)})": here}
     if against is not None:
         codes[f"commit {commit_of(against)}"] = against
-    runs: dict[str, list[dict]] = {c: [] for c in codes}
+    # each checkout with XLA's defaults, then with each --xla-flags setting
+    variants = {
+        (f"{code}, XLA_FLAGS {flags}" if flags else code): (path, flags)
+        for code, path in codes.items()
+        for flags in [""] + EXTRA
+    }
+    runs: dict[str, list[dict]] = {v: [] for v in variants}
     for i in range(ROUNDS):
-        # alternate which checkout goes first, so neither always runs on a cooler machine
-        order = list(codes.items())[:: 1 if i % 2 == 0 else -1]
-        for code, path in order:
-            result = checkout_worker([sys.executable, __file__, *passed, "--worker"], path)
+        # alternate which variant goes first, so none always runs on a cooler machine
+        order = list(variants.items())[:: 1 if i % 2 == 0 else -1]
+        for variant, (path, flags) in order:
+            env = dict(os.environ)
+            env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flags).strip()
+            result = checkout_worker([sys.executable, __file__, *passed, "--worker"], path, env)
             if result is None:
                 return 1
-            runs[code].append(result)
+            runs[variant].append(result)
     rows = []
     for code, results in runs.items():
         row = {"code": code, "rounds": len(results)}
@@ -94,19 +109,33 @@ def _launch() -> int:
             ],
         )
     )
-    if against is not None:
+    names = list(runs)
+    differences = {}
+    if len(names) > 1:
         import numpy as np
 
-        a, b = (runs[c][0]["updated"] for c in codes)
-        worst = max(
-            float(np.max(np.abs(np.subtract(a[k], b[k]))) / max(np.max(np.abs(b[k])), 1e-30))
-            for k in a
-        )
-        print(f"updated parameters differ by at most {worst:.1e} (relative)")
-    first = next(iter(runs.values()))[0]
+        a = runs[names[0]][0]["updated"]
+        for name in names[1:]:
+            b = runs[name][0]["updated"]
+            differences[name] = max(
+                float(np.max(np.abs(np.subtract(b[k], a[k]))) / max(np.max(np.abs(a[k])), 1e-30))
+                for k in a
+            )
+            print(
+                f"{name}: updated parameters differ from {names[0]}'s by at most "
+                f"{differences[name]:.1e} (relative)"
+            )
+    first = runs[names[0]][0]
     write_json(
         "tuning_compile" + first["threads_suffix"],
-        {"machine": first["machine"], "rounds": ROUNDS, "runs": runs, "rows": rows},
+        {
+            "machine": first["machine"],
+            "rounds": ROUNDS,
+            "xla_flags": EXTRA,
+            "runs": runs,
+            "rows": rows,
+            "updated_relative_difference": differences,
+        },
     )
     return 0
 

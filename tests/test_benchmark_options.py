@@ -80,6 +80,7 @@ ACCEPTED = [
     ("gradient_scaling.py", "--quick", "--cpu-threads", "1", "--worker"),
     ("gradient_scaling.py", "--quick", "--devices", "2", "--worker"),
     ("tuning_compile.py", "--quick", "--cpu-threads", "1", "--worker"),
+    ("tuning_compile.py", "--rounds", "2", "--xla-flags", "--xla_cpu_x=true", "--worker"),
 ]
 
 
@@ -111,6 +112,17 @@ def test_options_and_their_values_are_read_in_order(common, capsys):
             check(argv, options)
         assert stop.value.code == 2, bad
         assert capsys.readouterr().err.startswith(f"{bad}: not an option"), bad
+
+
+def test_xla_flags_variants_are_split_and_a_missing_value_is_refused(common):
+    read = common.xla_flags_option
+    assert read(["--xla-flags", "--xla_a=1; --xla_b=2;", "--rounds", "2"]) == [
+        "--xla_a=1",
+        "--xla_b=2",
+    ]
+    assert read(["--rounds", "2"]) == []
+    with pytest.raises(SystemExit, match="--xla-flags: give the extra XLA_FLAGS"):
+        read(["--rounds", "2", "--xla-flags"])
 
 
 def test_a_common_option_written_with_equals_is_read(common):
