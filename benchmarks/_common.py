@@ -76,6 +76,14 @@ def xla_flags_option(argv) -> list[str]:
     return [f.strip() for f in argv[i].split(";") if f.strip()]
 
 
+def xla_flags_env(flags: str) -> dict:
+    """This process's environment with ``flags`` appended to its ``XLA_FLAGS``, for a worker
+    (XLA reads its flags once per process)."""
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flags).strip()
+    return env
+
+
 def commit_of(path: str) -> str:
     """The short commit of the git checkout at ``path`` (``path`` itself where it is none)."""
     import subprocess

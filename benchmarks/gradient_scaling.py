@@ -39,7 +39,6 @@ slows both: on a noisy machine the steadier comparison; docs/PERFORMANCE.md, run
 from __future__ import annotations
 
 import json
-import os
 import re
 import statistics
 import sys
@@ -55,6 +54,7 @@ from _common import (  # noqa: I001
     table,
     without,
     write_json,
+    xla_flags_env,
     xla_flags_option,
 )
 
@@ -79,10 +79,8 @@ def _launch() -> int:
     results: dict[tuple, list[dict]] = {v: [] for v in variants}
     for _ in range(ROUNDS):
         for code, flags in variants:
-            env = dict(os.environ)
-            env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flags).strip()
             result = checkout_worker(
-                [sys.executable, __file__, *passed, "--worker"], codes[code], env
+                [sys.executable, __file__, *passed, "--worker"], codes[code], xla_flags_env(flags)
             )
             if result is None:
                 return 1

@@ -42,6 +42,7 @@ from _common import (  # noqa: I001
     table,
     without,
     write_json,
+    xla_flags_env,
     xla_flags_option,
 )
 
@@ -77,8 +78,7 @@ def _launch() -> int:
         # alternate which variant goes first, so none always runs on a cooler machine
         order = list(variants.items())[:: 1 if i % 2 == 0 else -1]
         for variant, (path, flags) in order:
-            env = dict(os.environ)
-            env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flags).strip()
+            env = xla_flags_env(flags)
             result = checkout_worker([sys.executable, __file__, *passed, "--worker"], path, env)
             if result is None:
                 return 1

@@ -125,6 +125,13 @@ def test_xla_flags_variants_are_split_and_a_missing_value_is_refused(common):
         read(["--rounds", "2", "--xla-flags"])
 
 
+def test_a_variant_appends_its_xla_flags_to_the_environment(common, monkeypatch):
+    monkeypatch.setenv("XLA_FLAGS", "--xla_a=1")
+    assert common.xla_flags_env("--xla_b=2")["XLA_FLAGS"] == "--xla_a=1 --xla_b=2"
+    monkeypatch.delenv("XLA_FLAGS")
+    assert common.xla_flags_env("")["XLA_FLAGS"] == ""
+
+
 def test_a_common_option_written_with_equals_is_read(common):
     assert common._split_common("--cpu-threads=2") == ["--cpu-threads", "2"]
     assert common._split_common("--retain-memory") == ["--retain-memory"]
