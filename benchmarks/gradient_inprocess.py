@@ -102,9 +102,23 @@ def programs(
     return forward, gradient, raw
 
 
+def compiled_pairs(packages: dict, batch, store_stages: bool) -> dict:
+    """:func:`programs` of each ``label: package`` in ``packages``, keyed ``(label,
+    "forward")`` and ``(label, "gradient")`` as ``_common.alternate`` takes them;
+    ``store_stages``: every model with ``store_stages=True`` (else the model's default)."""
+    compiled = {}
+    for label, package in packages.items():
+        forward, gradient, raw = programs(
+            package, batch, store_stages=True if store_stages else None
+        )
+        compiled[label, "forward"] = forward, (raw, batch)
+        compiled[label, "gradient"] = gradient, (raw, batch)
+    return compiled
+
+
 def loss_arguments(parser: argparse.ArgumentParser, store_help: str) -> None:
-    """The options of the scripts that time this tuning loss in one process (this one and
-    ``loss_options.py``)."""
+    """The options of the scripts that time this tuning loss in one process (this one,
+    ``loss_options.py`` and ``fuzzy_backward_bound.py``)."""
     parser.add_argument("--roads", type=int, default=1024)
     parser.add_argument("--duration", type=float, default=1.0)
     parser.add_argument("--calls", type=int, default=11)
@@ -162,13 +176,7 @@ def main():
         sys.path.insert(0, folder)
         other = f"commit {commit_of(against)}"
         labels = {"this checkout": "suspjax", other: renamed_copy(against, folder)}
-        compiled = {}
-        for label, package in labels.items():
-            forward, gradient, raw = programs(
-                package, batch, store_stages=True if args.store_stages else None
-            )
-            compiled[label, "forward"] = forward, (raw, batch)
-            compiled[label, "gradient"] = gradient, (raw, batch)
+        compiled = compiled_pairs(labels, batch, args.store_stages)
         best, outputs = alternate(compiled, args.calls, clock=time.process_time)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
