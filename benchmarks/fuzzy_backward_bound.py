@@ -34,12 +34,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import re
 import shutil
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 from _common import setup  # noqa: I001
 
@@ -58,7 +56,6 @@ from _common import (  # noqa: E402
 )
 from gradient import roads  # noqa: E402
 from gradient_inprocess import (  # noqa: E402
-    RENAMED,
     check_loss_arguments,
     compiled_pairs,
     loss_arguments,
@@ -94,11 +91,7 @@ STAND_INS = {"no_fuzzy_backward": no_fuzzy_backward, "accumulators_only": accumu
 
 def stand_in_copy(folder: str, name: str, rule) -> str:
     """A renamed copy of this checkout's package whose wide fuzzy backward is ``rule``."""
-    target = f"suspjax_{name}"
-    copy = Path(folder) / renamed_copy(str(ROOT), folder)
-    for path in copy.rglob("*.py"):
-        path.write_text(re.sub(rf"\b{RENAMED}\b", target, path.read_text()))
-    copy.rename(Path(folder) / target)
+    target = renamed_copy(str(ROOT), folder, f"suspjax_{name}")
     importlib.invalidate_caches()  # the folder changed after the first copy's import
     controllers = importlib.import_module(f"{target}.fast.controllers")
     # the copy's own custom-VJP object: the real package is untouched

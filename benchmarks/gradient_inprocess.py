@@ -50,15 +50,15 @@ from gradient import DT, SPEC, roads  # noqa: E402
 RENAMED = "suspjax_against"
 
 
-def renamed_copy(checkout: str, folder: str) -> str:
-    """``checkout``'s ``suspjax`` copied into ``folder`` as :data:`RENAMED`."""
-    target = Path(folder) / RENAMED
+def renamed_copy(checkout: str, folder: str, name: str = RENAMED) -> str:
+    """``checkout``'s ``suspjax`` copied into ``folder`` as the package ``name``."""
+    target = Path(folder) / name
     shutil.copytree(
         Path(checkout) / "suspjax", target, ignore=shutil.ignore_patterns("__pycache__")
     )
     for path in target.rglob("*.py"):
-        path.write_text(re.sub(r"\bsuspjax\b", RENAMED, path.read_text()))
-    return RENAMED
+        path.write_text(re.sub(r"\bsuspjax\b", name, path.read_text()))
+    return name
 
 
 def programs(
