@@ -62,6 +62,8 @@ def run_record(cfg: dict, command: str, argv: list[str] | None = None) -> dict[s
         "jax_devices": [str(d.device_kind) for d in jax.devices()],
         "x64": bool(jax.config.jax_enable_x64),
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        # LLVM at optimisation level 0 (JAX_DISABLE_MOST_OPTIMIZATIONS): rounding may differ
+        "jax_disable_most_optimizations": bool(jax.config.read("jax_disable_most_optimizations")),
         "seeds": seeds(cfg),
         "config_sha256": config_digest(cfg),
         "config": cfg,

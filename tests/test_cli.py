@@ -139,16 +139,12 @@ def _write(path: Path, data: dict) -> Path:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """Every subprocess, scheduled so that the later ones reuse the earlier ones' compiled
-    XLA executables through a persistent compilation cache in the test's temporary folder
-    (same code, same inputs: the numbers do not change; a resumed run is then as cheap as
+    XLA executables through the suite's persistent compilation cache (tests/conftest.py;
+    same code, same inputs: the numbers do not change; a resumed run is then as cheap as
     the steps it has left)."""
     base = tmp_path_factory.mktemp("cli")
-    env = dict(
-        os.environ,
-        JAX_COMPILATION_CACHE_DIR=str(base / "jax_cache"),
-        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
-        JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0",
-    )
+    env = dict(os.environ)
+    uncached = {k: v for k, v in env.items() if k != "JAX_COMPILATION_CACHE_DIR"}
     config = _write(base / "front.yaml", BASE)
     divergent = _write(base / "divergent.yaml", DIVERGENT)
     too_large = _write(
@@ -156,7 +152,7 @@ def runs(tmp_path_factory):
     )
 
     def start(name, module, cfg, out, *extra, cache=True):
-        jobs[name] = Job(base, name, module, cfg, out, *extra, env=env if cache else None)
+        jobs[name] = Job(base, name, module, cfg, out, *extra, env=env if cache else uncached)
         return jobs[name]
 
     jobs: dict[str, Job] = {}
@@ -484,6 +480,10 @@ def test_same_config_and_seed_give_the_same_results(runs):
         assert record["versions"][package] == metadata.version(package)
     assert record["command"] == "suspjax.tune" and record["jax_backend"] == jax.default_backend()
     assert record["xla_flags"] == os.environ.get("XLA_FLAGS", "")
+    # the subprocess inherits this process's environment (tests/conftest.py sets it)
+    assert record["jax_disable_most_optimizations"] is jax.config.read(
+        "jax_disable_most_optimizations"
+    )
 
 
 # ----------------------------------------------------------------------------- divergence
