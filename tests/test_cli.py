@@ -480,7 +480,7 @@ def test_same_config_and_seed_give_the_same_results(runs):
         assert record["versions"][package] == metadata.version(package)
     assert record["command"] == "suspjax.tune" and record["jax_backend"] == jax.default_backend()
     assert record["xla_flags"] == os.environ.get("XLA_FLAGS", "")
-    # the subprocess inherits this process's environment (tests/conftest.py sets it)
+    # the subprocess inherits this process's environment, JAX_DISABLE_MOST_OPTIMIZATIONS too
     assert record["jax_disable_most_optimizations"] is jax.config.read(
         "jax_disable_most_optimizations"
     )

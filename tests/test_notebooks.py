@@ -3,10 +3,11 @@
 Each notebook reads ``SUSPJAX_QUICK``: ``1`` selects tiny grids, short roads and a few tuning
 steps (what this test runs, with nbclient, in a fresh kernel of the current interpreter);
 unset, the full setting users run. In the quick setting nearly all the time is XLA
-compilation; the kernels inherit the suite's cheap compiles and its persistent compilation
-cache (tests/conftest.py), so the computations two notebooks have in common compile once.
-The committed files
-carry no outputs, so that diffs stay readable; to strip a notebook after running it in Jupyter:
+compilation, so the kernels run with JAX's ``jax_disable_most_optimizations`` (faster
+compiles, slower code, which these tiny runs do not notice) and inherit the suite's
+persistent compilation cache (tests/conftest.py), so that the computations two notebooks have
+in common compile once. The committed files carry no outputs, so that diffs stay readable;
+to strip a notebook after running it in Jupyter:
 
     python -c "import nbformat as n, sys; p = sys.argv[1]; nb = n.read(p, 4); \\
     [c.update(outputs=[], execution_count=None) for c in nb.cells if c.cell_type == 'code']; \\
@@ -59,6 +60,7 @@ def test_committed_clean_and_framed(path):
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_runs_in_the_quick_setting(path, monkeypatch):
     monkeypatch.setenv("SUSPJAX_QUICK", "1")
+    monkeypatch.setenv("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(
         nb,

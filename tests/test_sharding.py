@@ -176,10 +176,13 @@ def test_four_host_devices_give_identical_results_and_compile_no_collective(tmp_
         + f" --xla_dump_to={tmp_path} --xla_dump_hlo_as_text --xla_dump_hlo_pass_re=^$"
     ).strip()
     env["JAX_PLATFORMS"] = "cpu"
-    # Bit-identity is a property of the programs users run, which XLA optimises by default:
-    # at LLVM's level 0 (the suite's cheap compiles, tests/conftest.py) 5 of the 24 metrics
-    # of the sharded run differ from one device's by one rounding (relative 2.2e-16).
+    # Bit-identity is a property of the programs XLA optimises by default: at LLVM's level 0
+    # (JAX_DISABLE_MOST_OPTIMIZATIONS=1) 5 of the 24 metrics of the sharded run differ from
+    # one device's by one rounding (relative 2.2e-16).
     env["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "0"
+    # Every program compiled, none loaded from the suite's cache: JAX leaves the dump flags
+    # out of a cache entry's key, and a loaded program writes no dump to check.
+    env["JAX_ENABLE_COMPILATION_CACHE"] = "false"
     out = subprocess.run(
         [sys.executable, "-c", SCRIPT, str(tmp_path)],
         env=env,
