@@ -21,7 +21,8 @@ checkout's loss next to two stand-ins, each a renamed copy of the package
 Their gradients are **wrong by construction** (the printed Σ|gradient| says so); only their
 times mean something: the time of a gradient whose fuzzy backward costs almost nothing,
 which an implementation of the exact one can approach but not beat (beyond the machine's
-noise: the three copies' forwards, one program, differ by up to 9 % in one process). The
+noise: the three copies' forwards, one program, differed by up to 19 % in one process in
+run 30). The
 forwards and gradients of all three are called in turn (``_common.alternate_clocks``: wall
 and process CPU time, minimum over ``--calls`` rounds after a warm-up), and each gradient
 is printed over the exact forward.

@@ -7,9 +7,8 @@ independent, so the batch splits over devices with no communication: a 1-D devic
 those in/out shardings around ``jax.shard_map`` (:func:`sharded`): each device runs the
 function on its own slice, in parallel; the results come back as one global array,
 identical to a one-device run (per road, the same arithmetic on the same numbers) as XLA
-compiles by default. (With ``JAX_DISABLE_MOST_OPTIMIZATIONS=1``, LLVM at level 0, a
-slice's program may round differently from the whole batch's: 5 of tests/test_sharding.py's
-24 metrics by one rounding.)
+compiles by default (with ``JAX_DISABLE_MOST_OPTIMIZATIONS=1``, LLVM at level 0, a slice's
+program may round differently from the whole batch's).
 
 Nothing here assumes a platform: the mesh is built from ``jax.devices()`` (every device of
 every process), so the same code runs on host CPUs (``jax.config.update("jax_num_cpu_devices",

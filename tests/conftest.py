@@ -25,25 +25,20 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 _CACHE = "JAX_COMPILATION_CACHE_DIR"
 _OWNER = "SUSPJAX_TEST_CACHE_OWNER"  # the folder's maker (the controller's pid) removes it
 
-# jax read the environment when it was imported: what is set here from now on reaches this
-# process through jax.config and the processes it starts through os.environ.
+# jax read the environment when it was imported (a folder and thresholds the user set are
+# already in effect); what is set here reaches this process through jax.config and the
+# processes it starts through os.environ.
 if _CACHE not in os.environ:
-    os.environ[_CACHE] = tempfile.mkdtemp(prefix="suspjax-test-xla-")
+    _settings = {
+        "jax_compilation_cache_dir": tempfile.mkdtemp(prefix="suspjax-test-xla-"),
+        # every program, however small or quick: most of the suite's are
+        "jax_persistent_cache_min_compile_time_secs": 0.0,
+        "jax_persistent_cache_min_entry_size_bytes": 0,
+    }
+    for _name, _value in _settings.items():
+        jax.config.update(_name, _value)
+        os.environ[_name.upper()] = str(_value)
     os.environ[_OWNER] = str(os.getpid())
-    # Every program, however small or quick: most of the suite's are.
-    for _name in ("MIN_COMPILE_TIME_SECS", "MIN_ENTRY_SIZE_BYTES"):
-        os.environ.setdefault(f"JAX_PERSISTENT_CACHE_{_name}", "0")
-jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE])
-if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" in os.environ:
-    jax.config.update(
-        "jax_persistent_cache_min_compile_time_secs",
-        float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]),
-    )
-if "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES" in os.environ:
-    jax.config.update(
-        "jax_persistent_cache_min_entry_size_bytes",
-        int(os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"]),
-    )
 
 
 def pytest_unconfigure(config):

@@ -177,8 +177,8 @@ def test_four_host_devices_give_identical_results_and_compile_no_collective(tmp_
     ).strip()
     env["JAX_PLATFORMS"] = "cpu"
     # Bit-identity is a property of the programs XLA optimises by default: at LLVM's level 0
-    # (JAX_DISABLE_MOST_OPTIMIZATIONS=1) 5 of the 24 metrics of the sharded run differ from
-    # one device's by one rounding (relative 2.2e-16).
+    # (JAX_DISABLE_MOST_OPTIMIZATIONS=1) some metrics of the sharded run differ from one
+    # device's by one rounding (docs/PERFORMANCE.md, attempt 113).
     env["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "0"
     # Every program compiled, none loaded from the suite's cache: JAX leaves the dump flags
     # out of a cache entry's key, and a loaded program writes no dump to check.
