@@ -1,46 +1,93 @@
-"""How many closed-loop simulations a derivative-free optimiser needs for the same held-out cost.
+"""How many closed-loop simulations a derivative-free optimiser needs for the held-out cost
+the gradient tuner reaches, over several of its seeds.
 
-CMA-ES (the ``cma`` package; MATLAB's ``tunefis`` offers GA and PSO, the same family) tunes
-the same 48 raw FLC parameters (suspjax.parameterise's fuzzy parameterisation, from the
-thesis seed, step size 0.3 raw units) against the same cost: each generation draws a fresh
-batch of 16 training roads × 3 s (as a gradient step does) shared by the whole population,
-which is simulated in one batched call (suspjax.fast, ``batch_params``). Every few
-generations the current mean is scored on the held-out roads (not counted). The target is
-the held-out cost the gradient tuner reached (benchmarks/results/tuning.json, run it first);
-the budget is 40× the gradient tuner's simulations.
+Both tuners work on configs/front_axle.yaml's FLC (the 48 raw parameters of
+suspjax.parameterise's fuzzy parameterisation, from the thesis seed) against the same cost,
+each on a fresh batch of 16 training roads × 3 s per step or generation, and both have their
+current parameters scored on the held-out roads (the config's ``iso_c_heldout``, 8 × 5 s;
+not counted as simulations) after every ``--score-every`` steps or generations (default 1):
 
-    python benchmarks/derivative_free.py [--quick] [--flag]
+* **the gradient tuner**: ``python -m suspjax.tune``'s (suspjax.tuning.tune, the config's
+  adam, schedule, clipping, plateau and 150 steps), run once; its steps are then replayed
+  with the same step, compiled alike, to score the parameters after each (the replay's final
+  parameters must equal tune's, bit for bit: ``replay_equals_tune``). The **target** is the
+  held-out cost it ends with; its count is the simulations until its held-out cost first
+  reaches the target (at most its steps × 16).
+* **CMA-ES** (the ``cma`` package; MATLAB's ``tunefis`` offers GA and PSO, the same family),
+  step size 0.3 raw units, its default population (15): each generation's population is
+  simulated in one batched call (suspjax.fast, ``batch_params``) on one batch of training
+  roads it shares, drawn from ``fold_in(PRNGKey(12345), generation)``. It runs once for
+  each seed of ``--seeds`` (default 1,…,10). The seed is CMA-ES's own: the road stream is
+  the same for every seed, as the gradient tuner's is the config's. Its count: the simulations until
+  its mean's held-out cost first reaches the target. Each seed runs its whole budget, 40×
+  the gradient tuner's run (10× with ``--quick``), and its mean's held-out cost after 10×
+  the gradient tuner's simulations is read too (``AT_MULTIPLE``; the last score by then,
+  and the mean of the last 5 against the gradient tuner's last 5; with ``--score-every N``
+  the last 5 scores span 5 N steps or generations). This asks whether CMA-ES, given 10×
+  the simulations, does as well, which depends less on one score than a first crossing.
+
+The ratio is CMA-ES's count over the gradient tuner's, per seed; the summary gives their
+minimum, median and maximum, at the target and at fractions of the gradient tuner's
+improvement on the seed FLC's held-out cost (``LEVELS``: the gradient tuner creeps along its
+plateau for most of its steps, so where on it the target falls moves the ratio most). Scored
+every 5 generations (``--score-every 5``, what runs 1–26 did, with seed 1 only), a crossing
+is found only to within 5 × 240 simulations, and a mean's held-out cost that dips below the
+target between two scores is not seen.
+
+    python benchmarks/derivative_free.py [--quick] [--seeds 1,2,3] [--score-every N] [--flag]
 """
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 
-from _common import setup  # noqa: I001
+from _common import int_option, setup  # noqa: I001
 
-OPTS = setup(sys.argv[1:], doc=__doc__, options={})
+OPTS = setup(sys.argv[1:], doc=__doc__, options={"--seeds": 1, "--score-every": 1})
+
+
+def _seeds(argv) -> list[int]:
+    if "--seeds" not in argv:
+        return list(range(1, 11))
+    i = argv.index("--seeds") + 1
+    text = argv[i] if i < len(argv) else ""
+    try:
+        seeds = [int(part) for part in text.split(",")]
+    except ValueError:
+        seeds = []
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise SystemExit(
+            f"--seeds {text!r}: allowed is a comma-separated list of distinct whole numbers "
+            "(e.g. 1,2,3)"
+        )
+    return seeds
+
+
+SEEDS = _seeds(sys.argv[1:])
+#: Fractions of the gradient tuner's improvement on the seed FLC's held-out cost at which
+#: both counts are also read (1.0: the target itself).
+LEVELS = (0.5, 0.8, 0.9, 0.95, 0.98, 0.99, 1.0)
+#: CMA-ES's held-out cost is also read after this many times the gradient tuner's run.
+AT_MULTIPLE = 10
+SCORE_EVERY = int_option(sys.argv[1:], "--score-every") or 1
 
 import cma  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from _common import RESULTS, machine, write_json  # noqa: E402
-from tuning import heldout_cost, setup_config  # noqa: E402
+from _common import machine, table, write_json  # noqa: E402
+from tuning import setup_config, tuning_loss  # noqa: E402
 
 from suspjax import fast  # noqa: E402
+from suspjax.parameterise import split  # noqa: E402
+from suspjax.tuning import make_optimiser, make_step, tune  # noqa: E402
 
 
-def main():
-    s = setup_config()
-    tuned = json.loads((RESULTS / "tuning.json").read_text())
-    grad_row = tuned["rows"][0]
-    target = grad_row["heldout_cost"]
-    grad_sims = grad_row["simulations"]
-    budget = (10 if OPTS["quick"] else 40) * grad_sims
-    tunable, dt, train = s["tunable"], s["dt"], s["train"]
-    leaves, treedef = jax.tree_util.tree_flatten(tunable.raw)
+def flattener(raw):
+    """``(x0, unflatten)``: ``raw``'s leaves as one float64 vector (CMA-ES's), and
+    ``unflatten(v)`` mapping a ``(..., n)`` array back to ``raw``'s tree (leading axes kept)."""
+    leaves, treedef = jax.tree_util.tree_flatten(raw)
     sizes = [int(np.size(x)) for x in leaves]
     shapes = [np.shape(x) for x in leaves]
     x0 = np.concatenate([np.ravel(np.asarray(x, np.float64)) for x in leaves])
@@ -48,51 +95,108 @@ def main():
     def unflatten(vec):
         parts, i = [], 0
         for n, shape in zip(sizes, shapes, strict=True):
-            parts.append(
-                jnp.asarray(vec[..., i : i + n].reshape(vec.shape[:-1] + shape), jnp.float32)
-            )
+            parts.append(vec[..., i : i + n].reshape(vec.shape[:-1] + shape))
             i += n
         return jax.tree_util.tree_unflatten(treedef, parts)
 
+    return x0, unflatten
+
+
+def heldout_scorer(s):
+    """``raw -> held-out cost``: tuning.py's ``heldout_cost`` (the config's held-out roads,
+    the same cost) from the raw parameters, jitted once, since it is scored thousands of
+    times here."""
     controller = fast.fuzzy_controller()
 
     @jax.jit
-    def population_cost(raws, key):
-        roads = s["setup"].sample_roads(key)  # the tuner's training roads
-        pop = raws.shape[0]
-        params = jax.vmap(lambda r: tunable.to_params(r, s["vehicle"])[1])(unflatten(raws))
-        params = jax.tree_util.tree_map(lambda x: jnp.repeat(x, train["batch"], axis=0), params)
-        tiled = jnp.tile(roads, (pop, 1, 1))
+    def score(raw):
+        params = s["tunable"].to_params(raw, s["vehicle"])[1]
         result = fast.simulate(
             s["fmodel"],
             s["vehicle"],
             controller,
             params,
-            tiled,
-            dt,
+            s["heldout"],
+            s["dt"],
             metrics=False,
             cost=s["cost"],
-            batch_params=True,
         )
-        return result.cost["total"].reshape(pop, train["batch"]).mean(axis=1)
+        return jnp.mean(result.cost["total"])
 
-    es = cma.CMAEvolutionStrategy(x0, 0.3, {"seed": 1, "verbose": -9})
+    return lambda raw: float(score(raw))
+
+
+def gradient_run(s, score):
+    """The gradient tuner as python -m suspjax.tune runs it, then its steps replayed with
+    the held-out cost scored after every SCORE_EVERY of them."""
+    loss = tuning_loss(s)
+    t0 = time.perf_counter()
+    result = tune(
+        s["tunable"], loss, s["setup"].sample_roads, s["opt"], key=s["key"], vehicle=s["vehicle"]
+    )
+    wall = time.perf_counter() - t0
+    steps = len(result.history)
+    # the replay: the step tune compiles (same loss, optimiser, roads, options)
+    optimiser = make_optimiser(s["opt"])
+    step_fn = make_step(loss, optimiser, s["setup"].sample_roads, compiler_options="auto")
+    free_raw, fixed = split(s["tunable"].raw, s["tunable"].free)
+    opt_state = optimiser.init(free_raw)
+    curve = []
+    for index in range(steps):
+        free_raw, opt_state, _ = step_fn(free_raw, opt_state, s["key"], index)
+        if (index + 1) % SCORE_EVERY == 0 or index + 1 == steps:
+            held = score({**fixed, **free_raw})
+            curve.append(
+                {"step": index + 1, "simulations": (index + 1) * s["batch"], "heldout_cost": held}
+            )
+    same = all(
+        np.array_equal(np.asarray(a), np.asarray(b))
+        for a, b in zip(
+            jax.tree_util.tree_leaves({**fixed, **free_raw}),
+            jax.tree_util.tree_leaves(result.raw),
+            strict=True,
+        )
+    )
+    if not same:  # then the curve is not the tuner's: stop before reading anything from it
+        raise SystemExit("the replayed gradient steps did not end at tune's parameters")
+    target = score(result.raw)
+    last5 = float(np.mean([c["heldout_cost"] for c in curve[-5:]]))
+    reached = next(c for c in curve if c["heldout_cost"] <= target)
+    return {
+        "steps": steps,
+        "stopped": result.stopped,
+        "wall_s": wall,
+        "heldout_cost": target,
+        "heldout_last5": last5,  # its last 5 scores' mean, as CMA-ES's is read below
+        "simulations_run": steps * s["batch"],
+        "simulations_to_target": reached["simulations"],
+        "replay_equals_tune": bool(same),
+        "curve": curve,
+    }
+
+
+def cma_run(s, score, seed: int, target: float, budget: int):
+    """CMA-ES from the thesis seed for ``budget`` simulations; where its mean's held-out
+    cost first reached ``target``."""
+    if split(s["tunable"].raw, s["tunable"].free)[1]:  # CMA-ES moves every raw leaf
+        raise SystemExit("derivative_free.py: the gradient tuner holds some parameters fixed")
+    x0, unflatten = flattener(s["tunable"].raw)
+    es = cma.CMAEvolutionStrategy(x0, 0.3, {"seed": seed, "verbose": -9})
     key = jax.random.PRNGKey(12345)
     sims, generation, history, reached = 0, 0, [], None
     t0 = time.perf_counter()
     while sims < budget:
         candidates = np.asarray(es.ask())
         costs = np.asarray(
-            population_cost(
+            s["population_cost"](
                 jnp.asarray(candidates, jnp.float32), jax.random.fold_in(key, generation)
             )
         )
         es.tell(list(candidates), list(costs.astype(float)))
-        sims += len(candidates) * train["batch"]
+        sims += len(candidates) * s["batch"]
         generation += 1
-        if generation % 5 == 0:
-            mean = unflatten(np.asarray(es.mean))
-            held = heldout_cost(s, tunable.to_params(mean, s["vehicle"])[1])
+        if generation % SCORE_EVERY == 0 or sims >= budget:  # and the budget's end
+            held = score(unflatten(jnp.asarray(es.mean, jnp.float32)))
             history.append(
                 {
                     "generation": generation,
@@ -101,38 +205,190 @@ def main():
                     "best_train": float(np.min(costs)),
                 }
             )
-            print(history[-1], flush=True)
-            if held <= target:
-                reached = sims
-                break
-    wall = time.perf_counter() - t0
-    payload = {
-        "machine": machine(),
-        "options": OPTS,
-        "optimiser": f"CMA-ES (cma {cma.__version__})",
+            if held <= target and reached is None:
+                reached = sims  # and on, to the budget: what CMA-ES reaches with more
+    return {
+        "seed": seed,
         "popsize": int(es.popsize),
         "dimension": int(x0.size),
-        "sigma0": 0.3,
-        "target_heldout_cost": target,
-        "gradient_simulations": grad_sims,
-        "gradient_steps": grad_row["steps"],
-        "budget_simulations": budget,
+        "generations": generation,
         "simulations_to_target": reached,
-        "best_heldout": min(h["heldout_cost"] for h in history),
-        "ratio_vs_gradient": (reached or sims) / grad_sims,
+        "simulations_run": sims,
         "reached": reached is not None,
-        "wall_s": wall,
+        "best_heldout": min(h["heldout_cost"] for h in history),
+        "final_heldout": history[-1]["heldout_cost"],
+        "wall_s": time.perf_counter() - t0,
         "history": history,
     }
+
+
+def population_cost_fn(s):
+    """``(raws (pop, 48), key) -> (pop,)`` mean training cost, the population in one call."""
+    controller = fast.fuzzy_controller()
+    tunable, batch = s["tunable"], s["batch"]
+    _, unflatten = flattener(tunable.raw)
+
+    @jax.jit
+    def population_cost(raws, key):
+        roads = s["setup"].sample_roads(key)  # the tuner's training roads
+        pop = raws.shape[0]
+        params = jax.vmap(lambda r: tunable.to_params(r, s["vehicle"])[1])(unflatten(raws))
+        params = jax.tree_util.tree_map(lambda x: jnp.repeat(x, batch, axis=0), params)
+        tiled = jnp.tile(roads, (pop, 1, 1))
+        result = fast.simulate(
+            s["fmodel"],
+            s["vehicle"],
+            controller,
+            params,
+            tiled,
+            s["dt"],
+            metrics=False,
+            cost=s["cost"],
+            batch_params=True,
+        )
+        return result.cost["total"].reshape(pop, batch).mean(axis=1)
+
+    return population_cost
+
+
+def improvement_levels(seed_cost: float, grad: dict, rows: list[dict]) -> list[dict]:
+    """For each fraction f of LEVELS, the held-out cost ``seed - f (seed - target)`` and the
+    simulations each tuner needs to first reach it (from the scored curves), with CMA-ES's
+    ratios over the seeds that reached it (``reached`` counts them; the headline ratio
+    instead counts a seed that never reached the target at its whole budget)."""
+    target = grad["heldout_cost"]
+    out = []
+    for fraction in LEVELS:
+        cost = target if fraction == 1.0 else seed_cost - fraction * (seed_cost - target)
+
+        def first(curve, cost=cost):
+            return next((c["simulations"] for c in curve if c["heldout_cost"] <= cost), None)
+
+        grad_sims = first(grad["curve"])
+        counts = [first(r["history"]) for r in rows]
+        ratios = [n / grad_sims for n in counts if n is not None]
+        out.append(
+            {
+                "fraction": fraction,
+                "heldout_cost": cost,
+                "gradient_simulations": grad_sims,
+                "cma_simulations": counts,
+                "reached": f"{len(ratios)} of {len(rows)}",
+                "ratio_min": min(ratios, default=None),
+                "ratio_median": float(np.median(ratios)) if ratios else None,
+                "ratio_max": max(ratios, default=None),
+            }
+        )
+    return out
+
+
+def main():
+    s = setup_config()
+    s["batch"] = s["train"]["batch"]
+    s["population_cost"] = population_cost_fn(s)
+    score = heldout_scorer(s)
+    seed_cost = score(s["tunable"].raw)  # the thesis FLC's, where both tuners start
+    grad = gradient_run(s, score)
+    print({k: v for k, v in grad.items() if k != "curve"}, flush=True)
+    target, grad_sims = grad["heldout_cost"], grad["simulations_to_target"]
+    budget = (10 if OPTS["quick"] else 40) * grad["simulations_run"]
+    rows = []
+    for seed in SEEDS:
+        row = cma_run(s, score, seed, target, budget)
+        row["ratio_vs_gradient"] = (row["simulations_to_target"] or row["simulations_run"]) / (
+            grad_sims
+        )
+        rows.append(row)
+        print({k: v for k, v in row.items() if k != "history"}, flush=True)
+    levels = improvement_levels(seed_cost, grad, rows)
+    at = AT_MULTIPLE * grad["simulations_run"]
+    for row in rows:
+        # the mean's held-out cost with AT_MULTIPLE x the gradient tuner's simulations: the
+        # last score by then, and the mean of the last 5 (one score is one draw of noise)
+        scored = [h["heldout_cost"] for h in row["history"] if h["simulations"] <= at]
+        row["heldout_at_multiple"] = scored[-1] if scored else None
+        row["heldout_at_multiple_last5"] = float(np.mean(scored[-5:])) if scored else None
+    ratios = np.asarray([r["ratio_vs_gradient"] for r in rows])
+    reached = [r for r in rows if r["reached"]]
+    payload = {
+        "machine": machine(),
+        "options": {**OPTS, "seeds": SEEDS, "score_every": SCORE_EVERY},
+        "optimiser": f"CMA-ES (cma {cma.__version__})",
+        "popsize": rows[0]["popsize"],
+        "dimension": rows[0]["dimension"],
+        "sigma0": 0.3,
+        "target_heldout_cost": target,
+        "seed_heldout_cost": seed_cost,
+        "gradient": grad,
+        "gradient_simulations": grad_sims,
+        "budget_simulations": budget,
+        "seeds": rows,
+        "reached_all": len(reached) == len(rows),
+        # a seed that did not reach the target counts its whole budget: a lower bound
+        "ratio_min": float(ratios.min()),
+        "ratio_median": float(np.median(ratios)),
+        "ratio_max": float(ratios.max()),
+        "best_heldout": min(r["best_heldout"] for r in rows),
+        "levels": levels,
+        "at_multiple": AT_MULTIPLE,
+        "heldout_at_multiple_median": float(
+            np.median([r["heldout_at_multiple_last5"] for r in rows])
+        ),
+        # CMA-ES's last 5 scores by AT_MULTIPLE x against the gradient tuner's last 5
+        "seeds_better_at_multiple": sum(
+            r["heldout_at_multiple_last5"] <= grad["heldout_last5"] for r in rows
+        ),
+    }
     write_json("derivative_free", payload)
-    verdict = (
-        f"reached at {reached} simulations"
-        if reached
-        else f"not reached within {sims} simulations (best held-out {payload['best_heldout']:.4f})"
+    shown = [
+        {
+            **r,
+            "at_multiple": f"{r['heldout_at_multiple']:.4f} ({r['heldout_at_multiple_last5']:.4f})",
+            "best_heldout": f"{r['best_heldout']:.4f}",
+            "final_heldout": f"{r['final_heldout']:.4f}",
+        }
+        for r in rows
+    ]
+    print(
+        table(
+            shown,
+            [
+                ("seed", "CMA-ES seed"),
+                ("generations", "generations"),
+                ("simulations_to_target", "simulations to target"),
+                ("ratio_vs_gradient", "× the gradient tuner's"),
+                ("at_multiple", f"held-out at {AT_MULTIPLE}× (last 5)"),
+                ("best_heldout", "best held-out"),
+                ("final_heldout", "at the budget"),
+                ("wall_s", "wall s"),
+            ],
+        )
     )
     print(
-        f"CMA-ES: target {target:.4f}: {verdict}; gradient tuner: {grad_sims} simulations "
-        f"-> ratio {'' if reached else '> '}{payload['ratio_vs_gradient']:.1f}"
+        table(
+            [{**lv, "heldout_cost": f"{lv['heldout_cost']:.4f}"} for lv in levels],
+            [
+                ("fraction", "fraction of the improvement"),
+                ("heldout_cost", "held-out cost"),
+                ("gradient_simulations", "gradient tuner: simulations"),
+                ("reached", "CMA-ES seeds reaching it"),
+                ("ratio_min", "ratio min"),
+                ("ratio_median", "median"),
+                ("ratio_max", "max"),
+            ],
+        )
+    )
+    print(
+        f"target {target:.4f} (the gradient tuner's held-out cost after {grad['steps']} steps, "
+        f"first reached after {grad_sims} of its {grad['simulations_run']} simulations; "
+        f"replay equals tune: {grad['replay_equals_tune']}); CMA-ES reached it in "
+        f"{len(reached)} of {len(rows)} seeds; ratio min {payload['ratio_min']:.1f}, median "
+        f"{payload['ratio_median']:.1f}, max {payload['ratio_max']:.1f}; with {AT_MULTIPLE}x "
+        "the gradient tuner's simulations its mean scores "
+        f"{payload['heldout_at_multiple_median']:.4f} "
+        f"(median of the seeds' last 5 scores), at or below the gradient tuner's last 5 "
+        f"({grad['heldout_last5']:.4f}) in "
+        f"{payload['seeds_better_at_multiple']} of {len(rows)} seeds"
     )
 
 

@@ -220,7 +220,43 @@ def summary(results: Path = RESULTS) -> str:
                 f"{r['per_step_s']:.3f} | {r['heldout_cost']:.4f} |"
             )
         lines.append("")
-    if dfo:
+    if dfo and "seeds" in dfo:  # several CMA-ES seeds, both tuners scored alike
+        every = dfo["options"]["score_every"]
+        lines.append(
+            f"Derivative-free ({dfo['optimiser']}, {dfo['dimension']} parameters, population "
+            f"{dfo['popsize']}, {len(dfo['seeds'])} seeds, held-out scored "
+            + (
+                "after every step or generation"
+                if every == 1
+                else f"every {every} steps or generations"
+            )
+            + "): simulations to first "
+            "reach a held-out cost, against the gradient tuner's (its final held-out cost "
+            f"{dfo['target_heldout_cost']:.4f}, from the seed FLC's "
+            f"{dfo['seed_heldout_cost']:.4f})."
+        )
+        lines.append("")
+        lines.append(
+            "| fraction of the gradient tuner's improvement | held-out cost | gradient tuner "
+            "| CMA-ES seeds reaching it | CMA-ES / gradient: min | median | max |"
+        )
+        lines.append("|---|---|---|---|---|---|---|")
+        for lv in dfo["levels"]:
+            lines.append(
+                f"| {lv['fraction']:g} | {lv['heldout_cost']:.4f} | "
+                f"{lv['gradient_simulations']} | {lv['reached']} | {fmt(lv['ratio_min'])} | "
+                f"{fmt(lv['ratio_median'])} | {fmt(lv['ratio_max'])} |"
+            )
+        lines.append("")
+        lines.append(
+            f"With {dfo['at_multiple']}x the gradient tuner's simulations, CMA-ES's mean scores "
+            f"{dfo['heldout_at_multiple_median']:.4f} (the median over the seeds of their last "
+            f"5 scores), at or below the gradient tuner's (the mean of its last 5, "
+            f"{dfo['gradient']['heldout_last5']:.4f}) in "
+            f"{dfo['seeds_better_at_multiple']} of {len(dfo['seeds'])} seeds."
+        )
+        lines.append("")
+    elif dfo:  # one seed (runs 1-26)
         reached = dfo["simulations_to_target"]
         lines.append(
             f"Derivative-free ({dfo['optimiser']}, {dfo['dimension']} parameters, population "

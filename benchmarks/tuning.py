@@ -71,6 +71,21 @@ def setup_config():
     )
 
 
+def tuning_loss(s, use_fast: bool = True):
+    """The seed FLC's tuning loss, on the batched core with ``use_fast`` (what
+    ``python -m suspjax.tune`` runs for this config, through suspjax.tune_setup)."""
+    return make_tuning_loss(
+        s["cfg"],
+        s["model"],
+        s["seed"],
+        s["tunable"],
+        s["vehicle"],
+        s["dt"],
+        s["cost"],
+        use_fast=use_fast,
+    )
+
+
 def heldout_cost(s, params):
     result = fast.simulate(
         s["fmodel"],
@@ -97,16 +112,7 @@ def run_variant(s, label, roads_kind, loss_kind, max_steps=None):
                 setup.dtype
             )
 
-    loss = make_tuning_loss(
-        s["cfg"],
-        s["model"],
-        s["seed"],
-        s["tunable"],
-        s["vehicle"],
-        dt,
-        s["cost"],
-        use_fast=loss_kind == "fast",
-    )
+    loss = tuning_loss(s, use_fast=loss_kind == "fast")
     opt = s["opt"] if max_steps is None else s["opt"]._replace(steps=max_steps)
     t0 = time.perf_counter()
     result = tune(

@@ -65,6 +65,7 @@ def test_a_mistyped_option_is_refused_by_name(script):
 ACCEPTED = [
     ("ceiling.py", "--quick", "--flag"),
     ("derivative_free.py", "--quick", "--flag"),
+    ("derivative_free.py", "--quick", "--seeds", "1,2", "--score-every", "5"),
     ("gradient.py", "--quick", "--flag", "--cpu-threads", "1"),
     ("peers.py", "--quick", "--flag"),
     ("tuning.py", "--quick", "--flag"),
@@ -91,6 +92,14 @@ def test_documented_options_are_accepted(invocation):
     assert out.returncode == 1, out.stderr[-2000:]
     assert "blocked by the test" in out.stderr or "No module named" in out.stderr
     assert "not an option" not in out.stderr
+
+
+@pytest.mark.parametrize("value", ["1,x", "1,1", ""])
+def test_bad_seeds_are_refused_by_name(value):
+    out = _run("derivative_free.py", "--seeds", value)
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert f"--seeds {value!r}: allowed is a comma-separated list of distinct" in out.stderr
+    assert "blocked by the test" not in out.stderr  # refused before any import
 
 
 def test_options_and_their_values_are_read_in_order(common, capsys):
@@ -147,6 +156,8 @@ def test_a_run_of_its_own_leaves_the_results_folder_as_it_was(tmp_path):
     run = BENCHMARKS / "results" / "run23"
     for name in ("ceiling.json", "closed_loop.json"):  # run 23's: the ceiling's line needs both
         (results / name).write_text((run / name).read_text())
+    dfo = (BENCHMARKS / "results" / "run31" / "derivative_free.json").read_text()
+    (results / "derivative_free.json").write_text(dfo)
     before = sorted((p.name, p.stat().st_mtime_ns) for p in (BENCHMARKS / "results").iterdir())
     out = _run("run_all.py", "--summary", "--results", str(results))
     assert out.returncode == 0, out.stderr[-2000:]
@@ -154,6 +165,9 @@ def test_a_run_of_its_own_leaves_the_results_folder_as_it_was(tmp_path):
     assert summary.startswith("Machine: AMD EPYC, 2 cores"), summary
     assert "Ceiling: float32 matrix product 125 GFLOP/s" in summary, summary
     assert "| closed loop: fast | 1024 | 14.77 M |" in summary, summary
+    # run 31's derivative-free file (ten seeds, its levels table)
+    assert "| 1 | 2.4542 | 2400 | 10 of 10 | 2.7 | 4.8 | 12.8 |" in summary, summary
+    assert "(the mean of its last 5, 2.4542) in 1 of 10 seeds." in summary, summary
     assert summary in out.stdout
     after = sorted((p.name, p.stat().st_mtime_ns) for p in (BENCHMARKS / "results").iterdir())
     assert after == before
