@@ -18,13 +18,19 @@ not counted as simulations) after every ``--score-every`` steps or generations (
   simulated in one batched call (suspjax.fast, ``batch_params``) on one batch of training
   roads it shares, drawn from ``fold_in(PRNGKey(12345), generation)``. It runs once for
   each seed of ``--seeds`` (default 1,…,10). The seed is CMA-ES's own: the road stream is
-  the same for every seed, as the gradient tuner's is the config's. Its count: the simulations until
-  its mean's held-out cost first reaches the target. Each seed runs its whole budget, 40×
-  the gradient tuner's run (10× with ``--quick``), and its mean's held-out cost after 10×
-  the gradient tuner's simulations is read too (``AT_MULTIPLE``; the last score by then,
-  and the mean of the last 5 against the gradient tuner's last 5; with ``--score-every N``
-  the last 5 scores span 5 N steps or generations). This asks whether CMA-ES, given 10×
-  the simulations, does as well, which depends less on one score than a first crossing.
+  the same for every seed (the gradient tuner's first stream is the config's). Its count:
+  the simulations until its mean's held-out cost first reaches the target. Each seed runs
+  its whole budget, 40× the gradient tuner's run (10× with ``--quick``), and its mean's
+  held-out cost after 10× the gradient tuner's simulations is read too (``AT_MULTIPLE``;
+  the last score by then, and the mean of the last 5 against the gradient tuner's last 5;
+  with ``--score-every N`` the last 5 scores span 5 N steps or generations). This asks
+  whether CMA-ES, given 10× the simulations, does as well, which depends less on one
+  score than a first crossing.
+
+The gradient tuner also runs on ``--tuner-streams`` − 1 other training road streams
+(default 5 in all: ``tuner_key``; the cost and its references stay the config's), each with
+its own final held-out cost, which every CMA-ES seed's whole run is read against too
+(``tuner_streams``): the spread on the gradient tuner's side.
 
 The ratio is CMA-ES's count over the gradient tuner's, per seed; the summary gives their
 minimum, median and maximum, at the target and at fractions of the gradient tuner's
@@ -34,7 +40,8 @@ every 5 generations (``--score-every 5``, what runs 1–26 did, with seed 1 only
 is found only to within 5 × 240 simulations, and a mean's held-out cost that dips below the
 target between two scores is not seen.
 
-    python benchmarks/derivative_free.py [--quick] [--seeds 1,2,3] [--score-every N] [--flag]
+    python benchmarks/derivative_free.py [--quick] [--seeds 1,2,3] [--score-every N]
+        [--tuner-streams N] [--flag]
 """
 
 from __future__ import annotations
@@ -44,7 +51,9 @@ import time
 
 from _common import int_option, setup  # noqa: I001
 
-OPTS = setup(sys.argv[1:], doc=__doc__, options={"--seeds": 1, "--score-every": 1})
+OPTS = setup(
+    sys.argv[1:], doc=__doc__, options={"--seeds": 1, "--score-every": 1, "--tuner-streams": 1}
+)
 
 
 def _seeds(argv) -> list[int]:
@@ -71,6 +80,7 @@ LEVELS = (0.5, 0.8, 0.9, 0.95, 0.98, 0.99, 1.0)
 #: CMA-ES's held-out cost is also read after this many times the gradient tuner's run.
 AT_MULTIPLE = 10
 SCORE_EVERY = int_option(sys.argv[1:], "--score-every") or 1
+TUNER_STREAMS = int_option(sys.argv[1:], "--tuner-streams") or 5
 
 import cma  # noqa: E402
 import jax  # noqa: E402
@@ -126,13 +136,24 @@ def heldout_scorer(s):
     return lambda raw: float(score(raw))
 
 
-def gradient_run(s, score):
-    """The gradient tuner as python -m suspjax.tune runs it, then its steps replayed with
-    the held-out cost scored after every SCORE_EVERY of them."""
+def tuner_key(s, stream: int):
+    """The gradient tuner's training-road key: the config's for stream 0 (what
+    ``python -m suspjax.tune`` uses), ``fold_in(key, 10 000 + stream)`` for the others
+    (beyond any step index below 10 000, which the tuner folds in; the cost and its
+    references stay the config's, so every stream's held-out costs compare with
+    CMA-ES's)."""
+    return s["key"] if stream == 0 else jax.random.fold_in(s["key"], 10_000 + stream)
+
+
+def gradient_run(s, score, stream: int = 0):
+    """The gradient tuner as python -m suspjax.tune runs it (on ``stream``'s training
+    roads), then its steps replayed with the held-out cost scored after every SCORE_EVERY
+    of them."""
     loss = tuning_loss(s)
+    key = tuner_key(s, stream)
     t0 = time.perf_counter()
     result = tune(
-        s["tunable"], loss, s["setup"].sample_roads, s["opt"], key=s["key"], vehicle=s["vehicle"]
+        s["tunable"], loss, s["setup"].sample_roads, s["opt"], key=key, vehicle=s["vehicle"]
     )
     wall = time.perf_counter() - t0
     steps = len(result.history)
@@ -143,7 +164,7 @@ def gradient_run(s, score):
     opt_state = optimiser.init(free_raw)
     curve = []
     for index in range(steps):
-        free_raw, opt_state, _ = step_fn(free_raw, opt_state, s["key"], index)
+        free_raw, opt_state, _ = step_fn(free_raw, opt_state, key, index)
         if (index + 1) % SCORE_EVERY == 0 or index + 1 == steps:
             held = score({**fixed, **free_raw})
             curve.append(
@@ -163,6 +184,7 @@ def gradient_run(s, score):
     last5 = float(np.mean([c["heldout_cost"] for c in curve[-5:]]))
     reached = next(c for c in curve if c["heldout_cost"] <= target)
     return {
+        "stream": stream,
         "steps": steps,
         "stopped": result.stopped,
         "wall_s": wall,
@@ -266,7 +288,9 @@ def improvement_levels(seed_cost: float, grad: dict, rows: list[dict]) -> list[d
 
         grad_sims = first(grad["curve"])
         counts = [first(r["history"]) for r in rows]
-        ratios = [n / grad_sims for n in counts if n is not None]
+        # (a gradient run that never got this far, e.g. one ending above the seed's cost,
+        # has no ratio)
+        ratios = [n / grad_sims for n in counts if n is not None and grad_sims]
         out.append(
             {
                 "fraction": fraction,
@@ -282,14 +306,43 @@ def improvement_levels(seed_cost: float, grad: dict, rows: list[dict]) -> list[d
     return out
 
 
+def stream_summary(seed_cost: float, grad: dict, rows: list[dict]) -> dict:
+    """One gradient tuner run (a road stream) against every CMA-ES seed's whole run: the
+    ratios to first reach its final held-out cost (over the seeds that reached it), the
+    levels, and how many seeds' last 5 scores by AT_MULTIPLE x its own run's simulations
+    (fewer where it stopped on a plateau) are at or below its last 5."""
+    levels = improvement_levels(seed_cost, grad, rows)
+    at_target, at_99 = levels[-1], next(lv for lv in levels if lv["fraction"] == 0.99)
+    at = AT_MULTIPLE * grad["simulations_run"]
+    better = 0
+    for row in rows:
+        scored = [h["heldout_cost"] for h in row["history"] if h["simulations"] <= at]
+        better += bool(scored) and float(np.mean(scored[-5:])) <= grad["heldout_last5"]
+    return {
+        "stream": grad["stream"],
+        "heldout_cost": grad["heldout_cost"],
+        "heldout_last5": grad["heldout_last5"],
+        "simulations_to_target": grad["simulations_to_target"],
+        "ratio_min": at_target["ratio_min"],
+        "ratio_median": at_target["ratio_median"],
+        "ratio_max": at_target["ratio_max"],
+        "ratio_median_99": at_99["ratio_median"],
+        "reached": at_target["reached"],  # the seeds the three ratios are over
+        "better": f"{better} of {len(rows)}",
+        "levels": levels,
+    }
+
+
 def main():
     s = setup_config()
     s["batch"] = s["train"]["batch"]
     s["population_cost"] = population_cost_fn(s)
     score = heldout_scorer(s)
     seed_cost = score(s["tunable"].raw)  # the thesis FLC's, where both tuners start
-    grad = gradient_run(s, score)
-    print({k: v for k, v in grad.items() if k != "curve"}, flush=True)
+    grads = [gradient_run(s, score, stream) for stream in range(TUNER_STREAMS)]
+    for g in grads:
+        print({k: v for k, v in g.items() if k != "curve"}, flush=True)
+    grad = grads[0]  # the config's: the per-seed table's target
     target, grad_sims = grad["heldout_cost"], grad["simulations_to_target"]
     budget = (10 if OPTS["quick"] else 40) * grad["simulations_run"]
     rows = []
@@ -308,11 +361,17 @@ def main():
         scored = [h["heldout_cost"] for h in row["history"] if h["simulations"] <= at]
         row["heldout_at_multiple"] = scored[-1] if scored else None
         row["heldout_at_multiple_last5"] = float(np.mean(scored[-5:])) if scored else None
+    streams = [stream_summary(seed_cost, g, rows) for g in grads]
     ratios = np.asarray([r["ratio_vs_gradient"] for r in rows])
     reached = [r for r in rows if r["reached"]]
     payload = {
         "machine": machine(),
-        "options": {**OPTS, "seeds": SEEDS, "score_every": SCORE_EVERY},
+        "options": {
+            **OPTS,
+            "seeds": SEEDS,
+            "score_every": SCORE_EVERY,
+            "tuner_streams": TUNER_STREAMS,
+        },
         "optimiser": f"CMA-ES (cma {cma.__version__})",
         "popsize": rows[0]["popsize"],
         "dimension": rows[0]["dimension"],
@@ -320,6 +379,7 @@ def main():
         "target_heldout_cost": target,
         "seed_heldout_cost": seed_cost,
         "gradient": grad,
+        "gradient_streams": grads[1:],  # the other road streams' runs
         "gradient_simulations": grad_sims,
         "budget_simulations": budget,
         "seeds": rows,
@@ -330,6 +390,7 @@ def main():
         "ratio_max": float(ratios.max()),
         "best_heldout": min(r["best_heldout"] for r in rows),
         "levels": levels,
+        "tuner_streams": streams,
         "at_multiple": AT_MULTIPLE,
         "heldout_at_multiple_median": float(
             np.median([r["heldout_at_multiple_last5"] for r in rows])
@@ -375,6 +436,25 @@ def main():
                 ("ratio_min", "ratio min"),
                 ("ratio_median", "median"),
                 ("ratio_max", "max"),
+            ],
+        )
+    )
+    print(
+        table(
+            [
+                {**st, "heldout_cost": f"{st['heldout_cost']:.4f}", "better": st["better"]}
+                for st in streams
+            ],
+            [
+                ("stream", "gradient tuner's road stream"),
+                ("heldout_cost", "its final held-out cost"),
+                ("simulations_to_target", "its simulations to it"),
+                ("reached", "CMA-ES seeds reaching it"),
+                ("ratio_min", "CMA-ES / gradient: min"),
+                ("ratio_median", "median"),
+                ("ratio_max", "max"),
+                ("ratio_median_99", "median at 99 %"),
+                ("better", f"CMA-ES at {AT_MULTIPLE}× at or below it"),
             ],
         )
     )

@@ -248,6 +248,22 @@ def summary(results: Path = RESULTS) -> str:
                 f"{fmt(lv['ratio_median'])} | {fmt(lv['ratio_max'])} |"
             )
         lines.append("")
+        if dfo.get("tuner_streams"):
+            lines.append(
+                "| gradient tuner's road stream | its final held-out cost | its simulations "
+                "to it | CMA-ES seeds reaching it | CMA-ES / gradient: min | median | max | "
+                "median at 99 % | CMA-ES "
+                f"at {dfo['at_multiple']}x at or below it |"
+            )
+            lines.append("|---|---|---|---|---|---|---|---|---|")
+            for st in dfo["tuner_streams"]:
+                lines.append(
+                    f"| {st['stream']} | {st['heldout_cost']:.4f} | "
+                    f"{st['simulations_to_target']} | {st['reached']} | {fmt(st['ratio_min'])} | "
+                    f"{fmt(st['ratio_median'])} | {fmt(st['ratio_max'])} | "
+                    f"{fmt(st['ratio_median_99'])} | {st['better']} |"
+                )
+            lines.append("")
         lines.append(
             f"With {dfo['at_multiple']}x the gradient tuner's simulations, CMA-ES's mean scores "
             f"{dfo['heldout_at_multiple_median']:.4f} (the median over the seeds of their last "

@@ -65,7 +65,16 @@ def test_a_mistyped_option_is_refused_by_name(script):
 ACCEPTED = [
     ("ceiling.py", "--quick", "--flag"),
     ("derivative_free.py", "--quick", "--flag"),
-    ("derivative_free.py", "--quick", "--seeds", "1,2", "--score-every", "5"),
+    (
+        "derivative_free.py",
+        "--quick",
+        "--seeds",
+        "1,2",
+        "--score-every",
+        "5",
+        "--tuner-streams",
+        "2",
+    ),
     ("gradient.py", "--quick", "--flag", "--cpu-threads", "1"),
     ("peers.py", "--quick", "--flag"),
     ("tuning.py", "--quick", "--flag"),
@@ -168,6 +177,7 @@ def test_a_run_of_its_own_leaves_the_results_folder_as_it_was(tmp_path):
     # run 31's derivative-free file (ten seeds, its levels table)
     assert "| 1 | 2.4542 | 2400 | 10 of 10 | 2.7 | 4.8 | 12.8 |" in summary, summary
     assert "(the mean of its last 5, 2.4542) in 1 of 10 seeds." in summary, summary
+    assert "| 4 | 2.4536 | 2400 | 9 of 10 | 2.8 | 5.2 | 34.2 | 9.09 | 0 of 10 |" in summary, summary
     assert summary in out.stdout
     after = sorted((p.name, p.stat().st_mtime_ns) for p in (BENCHMARKS / "results").iterdir())
     assert after == before
