@@ -87,53 +87,29 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from _common import machine, table, write_json  # noqa: E402
-from tuning import setup_config, tuning_loss  # noqa: E402
+from jax.flatten_util import ravel_pytree  # noqa: E402
+from tuning import heldout_total, setup_config, tuning_loss  # noqa: E402
 
 from suspjax import fast  # noqa: E402
 from suspjax.parameterise import split  # noqa: E402
 from suspjax.tuning import make_optimiser, make_step, tune  # noqa: E402
 
 
-def flattener(raw):
-    """``(x0, unflatten)``: ``raw``'s leaves as one float64 vector (CMA-ES's), and
-    ``unflatten(v)`` mapping a ``(..., n)`` array back to ``raw``'s tree (leading axes kept)."""
-    leaves, treedef = jax.tree_util.tree_flatten(raw)
-    sizes = [int(np.size(x)) for x in leaves]
-    shapes = [np.shape(x) for x in leaves]
-    x0 = np.concatenate([np.ravel(np.asarray(x, np.float64)) for x in leaves])
-
-    def unflatten(vec):
-        parts, i = [], 0
-        for n, shape in zip(sizes, shapes, strict=True):
-            parts.append(vec[..., i : i + n].reshape(vec.shape[:-1] + shape))
-            i += n
-        return jax.tree_util.tree_unflatten(treedef, parts)
-
-    return x0, unflatten
-
-
 def heldout_scorer(s):
-    """``raw -> held-out cost``: tuning.py's ``heldout_cost`` (the config's held-out roads,
-    the same cost) from the raw parameters, jitted once, since it is scored thousands of
-    times here."""
-    controller = fast.fuzzy_controller()
-
-    @jax.jit
-    def score(raw):
-        params = s["tunable"].to_params(raw, s["vehicle"])[1]
-        result = fast.simulate(
-            s["fmodel"],
-            s["vehicle"],
-            controller,
-            params,
-            s["heldout"],
-            s["dt"],
-            metrics=False,
-            cost=s["cost"],
-        )
-        return jnp.mean(result.cost["total"])
-
+    """``raw -> held-out cost`` (tuning.py's, from the raw parameters), jitted once: it is
+    scored thousands of times here."""
+    score = jax.jit(lambda raw: heldout_total(s, s["tunable"].to_params(raw, s["vehicle"])[1]))
     return lambda raw: float(score(raw))
+
+
+def first_reaching(curve: list[dict], cost: float) -> int | None:
+    """The simulations at the first score of ``curve`` at or below ``cost`` (None: never)."""
+    return next((c["simulations"] for c in curve if c["heldout_cost"] <= cost), None)
+
+
+def heldout_by(history: list[dict], simulations: int) -> list[float]:
+    """The scores of ``history`` made within ``simulations``."""
+    return [h["heldout_cost"] for h in history if h["simulations"] <= simulations]
 
 
 def tuner_key(s, stream: int):
@@ -182,7 +158,6 @@ def gradient_run(s, score, stream: int = 0):
         raise SystemExit("the replayed gradient steps did not end at tune's parameters")
     target = score(result.raw)
     last5 = float(np.mean([c["heldout_cost"] for c in curve[-5:]]))
-    reached = next(c for c in curve if c["heldout_cost"] <= target)
     return {
         "stream": stream,
         "steps": steps,
@@ -191,7 +166,7 @@ def gradient_run(s, score, stream: int = 0):
         "heldout_cost": target,
         "heldout_last5": last5,  # its last 5 scores' mean, as CMA-ES's is read below
         "simulations_run": steps * s["batch"],
-        "simulations_to_target": reached["simulations"],
+        "simulations_to_target": first_reaching(curve, target),
         "replay_equals_tune": bool(same),
         "curve": curve,
     }
@@ -202,10 +177,11 @@ def cma_run(s, score, seed: int, target: float, budget: int):
     cost first reached ``target``."""
     if split(s["tunable"].raw, s["tunable"].free)[1]:  # CMA-ES moves every raw leaf
         raise SystemExit("derivative_free.py: the gradient tuner holds some parameters fixed")
-    x0, unflatten = flattener(s["tunable"].raw)
+    x0, unravel = ravel_pytree(s["tunable"].raw)
+    x0 = np.asarray(x0, np.float64)
     es = cma.CMAEvolutionStrategy(x0, 0.3, {"seed": seed, "verbose": -9})
     key = jax.random.PRNGKey(12345)
-    sims, generation, history, reached = 0, 0, [], None
+    sims, generation, history = 0, 0, []
     t0 = time.perf_counter()
     while sims < budget:
         candidates = np.asarray(es.ask())
@@ -218,7 +194,7 @@ def cma_run(s, score, seed: int, target: float, budget: int):
         sims += len(candidates) * s["batch"]
         generation += 1
         if generation % SCORE_EVERY == 0 or sims >= budget:  # and the budget's end
-            held = score(unflatten(jnp.asarray(es.mean, jnp.float32)))
+            held = score(unravel(jnp.asarray(es.mean, jnp.float32)))
             history.append(
                 {
                     "generation": generation,
@@ -227,8 +203,7 @@ def cma_run(s, score, seed: int, target: float, budget: int):
                     "best_train": float(np.min(costs)),
                 }
             )
-            if held <= target and reached is None:
-                reached = sims  # and on, to the budget: what CMA-ES reaches with more
+    reached = first_reaching(history, target)  # the run goes on, to the budget
     return {
         "seed": seed,
         "popsize": int(es.popsize),
@@ -248,13 +223,13 @@ def population_cost_fn(s):
     """``(raws (pop, 48), key) -> (pop,)`` mean training cost, the population in one call."""
     controller = fast.fuzzy_controller()
     tunable, batch = s["tunable"], s["batch"]
-    _, unflatten = flattener(tunable.raw)
+    _, unravel = ravel_pytree(tunable.raw)
 
     @jax.jit
     def population_cost(raws, key):
         roads = s["setup"].sample_roads(key)  # the tuner's training roads
         pop = raws.shape[0]
-        params = jax.vmap(lambda r: tunable.to_params(r, s["vehicle"])[1])(unflatten(raws))
+        params = jax.vmap(lambda r: tunable.to_params(unravel(r), s["vehicle"])[1])(raws)
         params = jax.tree_util.tree_map(lambda x: jnp.repeat(x, batch, axis=0), params)
         tiled = jnp.tile(roads, (pop, 1, 1))
         result = fast.simulate(
@@ -283,11 +258,8 @@ def improvement_levels(seed_cost: float, grad: dict, rows: list[dict]) -> list[d
     for fraction in LEVELS:
         cost = target if fraction == 1.0 else seed_cost - fraction * (seed_cost - target)
 
-        def first(curve, cost=cost):
-            return next((c["simulations"] for c in curve if c["heldout_cost"] <= cost), None)
-
-        grad_sims = first(grad["curve"])
-        counts = [first(r["history"]) for r in rows]
+        grad_sims = first_reaching(grad["curve"], cost)
+        counts = [first_reaching(r["history"], cost) for r in rows]
         # (a gradient run that never got this far, e.g. one ending above the seed's cost,
         # has no ratio)
         ratios = [n / grad_sims for n in counts if n is not None and grad_sims]
@@ -314,10 +286,9 @@ def stream_summary(seed_cost: float, grad: dict, rows: list[dict]) -> dict:
     levels = improvement_levels(seed_cost, grad, rows)
     at_target, at_99 = levels[-1], next(lv for lv in levels if lv["fraction"] == 0.99)
     at = AT_MULTIPLE * grad["simulations_run"]
-    better = 0
-    for row in rows:
-        scored = [h["heldout_cost"] for h in row["history"] if h["simulations"] <= at]
-        better += bool(scored) and float(np.mean(scored[-5:])) <= grad["heldout_last5"]
+    better = sum(
+        float(np.mean(heldout_by(row["history"], at)[-5:])) <= grad["heldout_last5"] for row in rows
+    )
     return {
         "stream": grad["stream"],
         "heldout_cost": grad["heldout_cost"],
@@ -353,15 +324,14 @@ def main():
         )
         rows.append(row)
         print({k: v for k, v in row.items() if k != "history"}, flush=True)
-    levels = improvement_levels(seed_cost, grad, rows)
-    at = AT_MULTIPLE * grad["simulations_run"]
     for row in rows:
         # the mean's held-out cost with AT_MULTIPLE x the gradient tuner's simulations: the
         # last score by then, and the mean of the last 5 (one score is one draw of noise)
-        scored = [h["heldout_cost"] for h in row["history"] if h["simulations"] <= at]
+        scored = heldout_by(row["history"], AT_MULTIPLE * grad["simulations_run"])
         row["heldout_at_multiple"] = scored[-1] if scored else None
         row["heldout_at_multiple_last5"] = float(np.mean(scored[-5:])) if scored else None
     streams = [stream_summary(seed_cost, g, rows) for g in grads]
+    levels = streams[0]["levels"]
     ratios = np.asarray([r["ratio_vs_gradient"] for r in rows])
     reached = [r for r in rows if r["reached"]]
     payload = {

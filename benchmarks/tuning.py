@@ -86,7 +86,8 @@ def tuning_loss(s, use_fast: bool = True):
     )
 
 
-def heldout_cost(s, params):
+def heldout_total(s, params):
+    """The mean cost of ``params`` on the config's held-out roads (a JAX scalar: jit-able)."""
     result = fast.simulate(
         s["fmodel"],
         s["vehicle"],
@@ -97,7 +98,11 @@ def heldout_cost(s, params):
         metrics=False,
         cost=s["cost"],
     )
-    return float(jnp.mean(result.cost["total"]))
+    return jnp.mean(result.cost["total"])
+
+
+def heldout_cost(s, params):
+    return float(heldout_total(s, params))
 
 
 def run_variant(s, label, roads_kind, loss_kind, max_steps=None):
