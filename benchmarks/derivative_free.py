@@ -3,7 +3,8 @@ the gradient tuner reaches, over several of its seeds.
 
 Both tuners work on configs/front_axle.yaml's FLC (the 48 raw parameters of
 suspjax.parameterise's fuzzy parameterisation, from the thesis seed) against the same cost,
-each on a fresh batch of 16 training roads × 3 s per step or generation, and both have their
+each on a fresh batch of 16 training roads × 3 s per step or generation (``--train-batch N``:
+N roads for both; the cost and its references stay the config's), and both have their
 current parameters scored on the held-out roads (the config's ``iso_c_heldout``, 8 × 5 s;
 not counted as simulations) after every ``--score-every`` steps or generations (default 1):
 
@@ -12,7 +13,7 @@ not counted as simulations) after every ``--score-every`` steps or generations (
   with the same step, compiled alike, to score the parameters after each (the replay's final
   parameters must equal tune's, bit for bit: ``replay_equals_tune``). The **target** is the
   held-out cost it ends with; its count is the simulations until its held-out cost first
-  reaches the target (at most its steps × 16).
+  reaches the target (at most its steps × 16, or × N).
 * **CMA-ES** (the ``cma`` package; MATLAB's ``tunefis`` offers GA and PSO, the same family),
   step size 0.3 raw units, its default population (15): each generation's population is
   simulated in one batched call (suspjax.fast, ``batch_params``) on one batch of training
@@ -20,7 +21,8 @@ not counted as simulations) after every ``--score-every`` steps or generations (
   each seed of ``--seeds`` (default 1,…,10). The seed is CMA-ES's own: the road stream is
   the same for every seed (the gradient tuner's first stream is the config's). Its count:
   the simulations until its mean's held-out cost first reaches the target. Each seed runs
-  its whole budget, 40× the gradient tuner's run (10× with ``--quick``), and its mean's
+  its whole budget, 40× the gradient tuner's run (10× with ``--quick``; ``--cma-budget N``:
+  N simulations), and its mean's
   held-out cost after 10× the gradient tuner's simulations is read too (``AT_MULTIPLE``;
   the last score by then, and the mean of the last 5 against the gradient tuner's last 5;
   with ``--score-every N`` the last 5 scores span 5 N steps or generations). This asks
@@ -40,8 +42,11 @@ every 5 generations (``--score-every 5``, what runs 1–26 did, with seed 1 only
 is found only to within 5 × 240 simulations, and a mean's held-out cost that dips below the
 target between two scores is not seen.
 
+A run pairs the two tuners at one batch; ``benchmarks/derivative_free_batches.py`` reads
+saved runs at several batches against each other (each tuner at the batch that suits it).
+
     python benchmarks/derivative_free.py [--quick] [--seeds 1,2,3] [--score-every N]
-        [--tuner-streams N] [--flag]
+        [--tuner-streams N] [--train-batch N] [--cma-budget N] [--flag]
 """
 
 from __future__ import annotations
@@ -52,7 +57,15 @@ import time
 from _common import int_option, setup  # noqa: I001
 
 OPTS = setup(
-    sys.argv[1:], doc=__doc__, options={"--seeds": 1, "--score-every": 1, "--tuner-streams": 1}
+    sys.argv[1:],
+    doc=__doc__,
+    options={
+        "--seeds": 1,
+        "--score-every": 1,
+        "--tuner-streams": 1,
+        "--train-batch": 1,
+        "--cma-budget": 1,
+    },
 )
 
 
@@ -81,6 +94,11 @@ LEVELS = (0.5, 0.8, 0.9, 0.95, 0.98, 0.99, 1.0)
 AT_MULTIPLE = 10
 SCORE_EVERY = int_option(sys.argv[1:], "--score-every") or 1
 TUNER_STREAMS = int_option(sys.argv[1:], "--tuner-streams") or 5
+#: Training roads per step (gradient) or per candidate and generation (CMA-ES); None: the
+#: config's (16).
+TRAIN_BATCH = int_option(sys.argv[1:], "--train-batch")
+#: CMA-ES's budget in simulations per seed; None: 40x the gradient tuner's run (10x quick).
+CMA_BUDGET = int_option(sys.argv[1:], "--cma-budget")
 
 import cma  # noqa: E402
 import jax  # noqa: E402
@@ -92,6 +110,7 @@ from tuning import heldout_total, setup_config, tuning_loss  # noqa: E402
 
 from suspjax import fast  # noqa: E402
 from suspjax.parameterise import split  # noqa: E402
+from suspjax.tune_setup import road_sampler  # noqa: E402
 from suspjax.tuning import make_optimiser, make_step, tune  # noqa: E402
 
 
@@ -306,7 +325,17 @@ def stream_summary(seed_cost: float, grad: dict, rows: list[dict]) -> dict:
 
 def main():
     s = setup_config()
-    s["batch"] = s["train"]["batch"]
+    s["batch"] = TRAIN_BATCH or s["train"]["batch"]
+    if TRAIN_BATCH:  # both tuners' training batch; the cost and its references stay the config's
+        s["setup"] = s["setup"]._replace(
+            sample_roads=road_sampler(
+                s["train"]["duration"],
+                s["dt"],
+                TRAIN_BATCH,
+                s["setup"].road_options,
+                s["setup"].dtype,
+            )
+        )
     s["population_cost"] = population_cost_fn(s)
     score = heldout_scorer(s)
     seed_cost = score(s["tunable"].raw)  # the thesis FLC's, where both tuners start
@@ -315,7 +344,7 @@ def main():
         print({k: v for k, v in g.items() if k != "curve"}, flush=True)
     grad = grads[0]  # the config's: the per-seed table's target
     target, grad_sims = grad["heldout_cost"], grad["simulations_to_target"]
-    budget = (10 if OPTS["quick"] else 40) * grad["simulations_run"]
+    budget = CMA_BUDGET or (10 if OPTS["quick"] else 40) * grad["simulations_run"]
     rows = []
     for seed in SEEDS:
         row = cma_run(s, score, seed, target, budget)
@@ -341,6 +370,8 @@ def main():
             "seeds": SEEDS,
             "score_every": SCORE_EVERY,
             "tuner_streams": TUNER_STREAMS,
+            "train_batch": s["batch"],
+            "cma_budget": CMA_BUDGET,
         },
         "optimiser": f"CMA-ES (cma {cma.__version__})",
         "popsize": rows[0]["popsize"],

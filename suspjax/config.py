@@ -709,6 +709,16 @@ TUNING = Section(
                 Key(
                     "skip", "float", 0.5, unit="s", minimum=0.0, doc="warm-up left out of the cost"
                 ),
+                Key(
+                    "reference_roads",
+                    "int",
+                    None,
+                    nullable=True,
+                    minimum=1,
+                    maximum=100000,
+                    doc="roads of the references' batch (null: max(train_roads.batch, 8)); "
+                    "set it to keep the cost when the training batch changes",
+                ),
             ),
             doc="The cost (suspjax/cost.py): terms normalised by the seed passive suspension.",
         ),
@@ -937,6 +947,13 @@ def _steps(duration: float, dt: float, path: str) -> int:
     return n
 
 
+def reference_roads(tuning: dict) -> int:
+    """Roads of the cost references' batch: ``tuning.cost.reference_roads``, or where that
+    is null ``max(tuning.train_roads.batch, 8)``."""
+    roads = tuning["cost"]["reference_roads"]
+    return max(tuning["train_roads"]["batch"], 8) if roads is None else roads
+
+
 def _check_budget(n_roads: int, n_steps: int, path: str) -> None:
     if n_roads * n_steps > MAX_ROAD_STEPS:
         raise ConfigError(
@@ -1016,6 +1033,8 @@ def _check_sanity(cfg: dict) -> None:
             "tuning.train_roads.duration",
         )
         _check_budget(train["batch"], n_train, "tuning.train_roads.batch")
+        if tuning["cost"]["reference_roads"] is not None:  # null: at most the batch's, or 8
+            _check_budget(reference_roads(tuning), n_train, "tuning.cost.reference_roads")
 
 
 def read_yaml(path: str | Path) -> Any:

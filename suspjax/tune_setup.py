@@ -120,6 +120,7 @@ def optimiser_spec(o: dict):
 
 def tuning_setup(cfg: dict, model, vehicle) -> TuningSetup:
     """Everything but the controllers that tuning a loaded ``cfg`` needs (module docstring)."""
+    from suspjax.config import reference_roads
     from suspjax.controllers.passive import passive
     from suspjax.cost import references_from
     from suspjax.rollout import simulate_batch
@@ -131,8 +132,9 @@ def tuning_setup(cfg: dict, model, vehicle) -> TuningSetup:
     options = road_options(train, model, vehicle)
     sample_roads = road_sampler(train["duration"], dt, train["batch"], options, dtype)
     key = jax.random.PRNGKey(tcfg["seed"])
-    # References: the seed passive suspension on a reference batch the tuner never trains on.
-    ref_roads = road_sampler(train["duration"], dt, max(train["batch"], 8), options, dtype)(
+    # References: the seed passive suspension on a reference batch the tuner never trains on
+    # (its size fixed apart from the training batch's where the config says so).
+    ref_roads = road_sampler(train["duration"], dt, reference_roads(tcfg), options, dtype)(
         jax.random.fold_in(key, 2**30)
     )
     passive_run = jax.jit(lambda v, r: simulate_batch(model, v, passive(), (), r, dt))

@@ -74,6 +74,8 @@ ACCEPTED = [
         "5",
         "--tuner-streams",
         "2",
+        "--train-batch",
+        "8",
     ),
     ("gradient.py", "--quick", "--flag", "--cpu-threads", "1"),
     ("peers.py", "--quick", "--flag"),
@@ -108,6 +110,13 @@ def test_bad_seeds_are_refused_by_name(value):
     out = _run("derivative_free.py", "--seeds", value)
     assert out.returncode == 1, out.stderr[-2000:]
     assert f"--seeds {value!r}: allowed is a comma-separated list of distinct" in out.stderr
+    assert "blocked by the test" not in out.stderr  # refused before any import
+
+
+def test_a_bad_train_batch_is_refused_by_name():
+    out = _run("derivative_free.py", "--train-batch", "0")
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert "--train-batch: got '0'; give a whole number >= 1" in out.stderr
     assert "blocked by the test" not in out.stderr  # refused before any import
 
 
@@ -201,3 +210,69 @@ def test_a_run_of_its_own_leaves_the_results_folder_as_it_was(tmp_path):
         )
         assert got.returncode == 0, got.stderr
         assert Path(got.stdout.strip()) == want.resolve()
+
+
+@pytest.fixture(scope="module")
+def batches():
+    """benchmarks/derivative_free_batches.py, imported (numpy only, no JAX)."""
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        spec = importlib.util.spec_from_file_location(
+            "_bench_dfo_batches", BENCHMARKS / "derivative_free_batches.py"
+        )
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    return module
+
+
+def test_the_batch_reader_reproduces_run31s_own_stream_table(batches):
+    """Read at its own batch, each of run 31's gradient streams against its CMA-ES seeds
+    gives derivative_free.py's stream_summary (written by the run): ratios, reach, 10×."""
+    run = batches.load(str(BENCHMARKS / "results" / "run31"))
+    assert run["train_batch"] == 16  # written before --train-batch: the config's
+    for grad, written in zip(batches.streams(run), run["tuner_streams"], strict=True):
+        got = batches.pair(run["seed_heldout_cost"], grad, run["seeds"])
+        assert got["median"] == pytest.approx(written["ratio_median"], rel=1e-12)
+        assert got["median_99"] == pytest.approx(written["ratio_median_99"], rel=1e-12)
+        assert f"{got['reached']} of 10" == written["reached"]
+        assert f"{got['better']} of {got['covered']}" == written["better"]
+
+
+def test_the_batch_reader_pairs_runs_across_batches_and_refuses_what_does_not_compare(
+    batches, tmp_path
+):
+    run31 = BENCHMARKS / "results" / "run31"
+    out = _run("derivative_free_batches.py", str(run31), str(BENCHMARKS / "results/run32/batch8"))
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [line for line in out.stdout.splitlines() if line.startswith("| 16 | 2.4542")]
+    assert len(rows) == 2  # the 16-road gradient runs against CMA-ES at 8 and 16 roads
+    assert rows[1].startswith("| 16 | 2.4542 (2.4536–2.4546) | 2400 (1776–2400) | 16 | 5.2")
+    # the matrix: CMA-ES at 8 roads against the 16-road gradient runs, then at 16
+    assert "| 16 | 5.2 (3.4–5.6) | 5.2 (4.3–6.5), 49 of 50 |" in out.stdout, out.stdout
+    # a folder without the file, and runs whose seed FLC scores differ, are refused
+    out = _run("derivative_free_batches.py", str(tmp_path))
+    assert out.returncode == 1 and "no derivative_free.json there" in out.stderr, out.stderr
+    same = batches.load(str(run31))
+    with pytest.raises(SystemExit, match="two runs at the same batch"):
+        batches.cross([batches.load(str(run31)), same])
+    other = dict(same, train_batch=8, seed_heldout_cost=same["seed_heldout_cost"] + 0.01)
+    with pytest.raises(SystemExit, match="score the seed FLC differently"):
+        batches.cross([batches.load(str(run31)), other])
+    other = dict(same, train_batch=8, options=dict(same["options"], score_every=5))
+    with pytest.raises(SystemExit, match="differ in score_every"):
+        batches.cross([batches.load(str(run31)), other])
+
+
+def test_the_batch_reader_reads_at_10x_only_seeds_whose_budget_got_there(batches):
+    run = batches.load(str(BENCHMARKS / "results" / "run31"))
+    grad, seeds = run["gradient"], run["seeds"]
+    full = batches.pair(run["seed_heldout_cost"], grad, seeds)
+    assert full["covered"] == 10 and full["better"] == 1  # run 31's "1 of 10"
+    short = [dict(s, simulations_run=10 * grad["simulations_run"] - 1) for s in seeds]
+    got = batches.pair(run["seed_heldout_cost"], grad, short)
+    assert got["covered"] == 0 and got["better"] == 0
+    assert got["median"] == full["median"]  # the crossings are read all the same
+    # settled: the gradient tuner's own window reaches its last 5 by its last step
+    assert batches.first_reaching(batches.settled(grad["curve"]), grad["heldout_last5"])

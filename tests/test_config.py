@@ -105,6 +105,8 @@ BAD = [
     (("tuning", "train_roads", "batch"), 20000, "tuning.train_roads.batch", "road-steps"),
     (("tuning", "cost", "skip"), 3.0, "tuning.cost.skip", "tuning.train_roads.duration"),
     (("tuning", "cost", "ride"), -1.0, "tuning.cost.ride", ">= 0"),
+    (("tuning", "cost", "reference_roads"), 0, "tuning.cost.reference_roads", ">= 1"),
+    (("tuning", "cost", "reference_roads"), 20000, "tuning.cost.reference_roads", "road-steps"),
 ]
 
 #: Rows refused only when the config is built (they need the model), not by load_config.

@@ -6,6 +6,8 @@ batched core is chosen only where it has twins of the model and controller.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import jax
 import numpy as np
 
@@ -43,3 +45,45 @@ def test_fast_twins_only_where_the_core_has_them():
     assert fast_twins(model, dict(fuzzy, fault="dead_right")) is None
     assert fast_twins(model, dict(type="fuzzy_pd")) is None
     assert fast_twins(dict(model, type="full_car"), fuzzy) is None
+
+
+def _tuning_setup(**cost):
+    """``(tuning_setup, cfg, model, vehicle)`` of configs/front_axle.yaml with 2 training
+    roads × 0.7 s and ``cost`` in its ``tuning.cost``."""
+    import yaml
+
+    from suspjax.build import build_model
+    from suspjax.config import load_config
+    from suspjax.tune_setup import tuning_setup
+
+    root = Path(__file__).resolve().parents[1]
+    raw = yaml.safe_load((root / "configs" / "front_axle.yaml").read_text())
+    raw["tuning"]["train_roads"].update(duration=0.7, batch=2)
+    raw["tuning"]["cost"].update(cost)
+    cfg = load_config(raw)
+    model, vehicle = build_model(cfg["model"])
+    return tuning_setup(cfg, model, vehicle), cfg, model, vehicle
+
+
+def test_reference_roads_set_the_references_batch_apart_from_the_training_batch():
+    from suspjax.controllers.passive import passive
+    from suspjax.cost import references_from
+    from suspjax.rollout import simulate_batch
+
+    default, cfg, model, vehicle = _tuning_setup(reference_roads=None)  # max(2, 8) roads
+    eight, _, _, _ = _tuning_setup(reference_roads=8)
+    three, _, _, _ = _tuning_setup(reference_roads=3)
+    assert default.cost.references == eight.cost.references
+    assert three.cost.references != eight.cost.references
+    # three roads drawn as tuning_setup documents (the reference key), simulated here
+    roads3 = road_sampler(0.7, DT, 3, default.road_options, default.dtype)(
+        jax.random.fold_in(default.key, 2**30)
+    )
+    run = simulate_batch(model, vehicle, passive(), (), roads3, DT)
+    want = references_from(
+        run.outputs, model.static_tire_load(vehicle), DT, skip=cfg["tuning"]["cost"]["skip"]
+    )
+    for name in ("ride", "handling", "travel"):
+        np.testing.assert_allclose(
+            getattr(three.cost.references, name), getattr(want, name), rtol=1e-6
+        )
