@@ -373,6 +373,18 @@ def compile_durations() -> list[float]:
     return durations
 
 
+def first_reaching(curve: list[dict], cost: float) -> int | None:
+    """The ``simulations`` of the first entry of a scored tuner run (a list of dicts with
+    ``simulations`` and ``heldout_cost``, as derivative_free.py writes them) at or below
+    ``cost`` (None: never)."""
+    return next((c["simulations"] for c in curve if c["heldout_cost"] <= cost), None)
+
+
+def heldout_by(history: list[dict], simulations: int) -> list[float]:
+    """The held-out scores of a scored tuner run made within ``simulations``."""
+    return [h["heldout_cost"] for h in history if h["simulations"] <= simulations]
+
+
 def write_json(name: str, payload: dict) -> Path:
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{name}.json"

@@ -104,7 +104,7 @@ import cma  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from _common import machine, table, write_json  # noqa: E402
+from _common import first_reaching, heldout_by, machine, table, write_json  # noqa: E402
 from jax.flatten_util import ravel_pytree  # noqa: E402
 from tuning import heldout_total, setup_config, tuning_loss  # noqa: E402
 
@@ -121,16 +121,6 @@ def heldout_scorer(s):
     return lambda raw: float(score(raw))
 
 
-def first_reaching(curve: list[dict], cost: float) -> int | None:
-    """The simulations at the first score of ``curve`` at or below ``cost`` (None: never)."""
-    return next((c["simulations"] for c in curve if c["heldout_cost"] <= cost), None)
-
-
-def heldout_by(history: list[dict], simulations: int) -> list[float]:
-    """The scores of ``history`` made within ``simulations``."""
-    return [h["heldout_cost"] for h in history if h["simulations"] <= simulations]
-
-
 def tuner_key(s, stream: int):
     """The gradient tuner's training-road key: the config's for stream 0 (what
     ``python -m suspjax.tune`` uses), ``fold_in(key, 10 000 + stream)`` for the others
@@ -140,11 +130,21 @@ def tuner_key(s, stream: int):
     return s["key"] if stream == 0 else jax.random.fold_in(s["key"], 10_000 + stream)
 
 
-def gradient_run(s, score, stream: int = 0):
-    """The gradient tuner as python -m suspjax.tune runs it (on ``stream``'s training
-    roads), then its steps replayed with the held-out cost scored after every SCORE_EVERY
-    of them."""
+def replay_step(s):
+    """``(loss, optimiser, step)``: the step that tune compiles (same loss, optimiser,
+    roads, options), built once for every road stream's replay (the key and the step index
+    are its arguments)."""
     loss = tuning_loss(s)
+    optimiser = make_optimiser(s["opt"])
+    step = make_step(loss, optimiser, s["setup"].sample_roads, compiler_options="auto")
+    return loss, optimiser, step
+
+
+def gradient_run(s, score, replay, stream: int = 0):
+    """The gradient tuner as python -m suspjax.tune runs it (on ``stream``'s training
+    roads), then its steps replayed (``replay``: from :func:`replay_step`) with the held-out
+    cost scored after every SCORE_EVERY of them."""
+    loss, optimiser, step_fn = replay
     key = tuner_key(s, stream)
     t0 = time.perf_counter()
     result = tune(
@@ -152,9 +152,6 @@ def gradient_run(s, score, stream: int = 0):
     )
     wall = time.perf_counter() - t0
     steps = len(result.history)
-    # the replay: the step tune compiles (same loss, optimiser, roads, options)
-    optimiser = make_optimiser(s["opt"])
-    step_fn = make_step(loss, optimiser, s["setup"].sample_roads, compiler_options="auto")
     free_raw, fixed = split(s["tunable"].raw, s["tunable"].free)
     opt_state = optimiser.init(free_raw)
     curve = []
@@ -339,7 +336,8 @@ def main():
     s["population_cost"] = population_cost_fn(s)
     score = heldout_scorer(s)
     seed_cost = score(s["tunable"].raw)  # the thesis FLC's, where both tuners start
-    grads = [gradient_run(s, score, stream) for stream in range(TUNER_STREAMS)]
+    replay = replay_step(s)
+    grads = [gradient_run(s, score, replay, stream) for stream in range(TUNER_STREAMS)]
     for g in grads:
         print({k: v for k, v in g.items() if k != "curve"}, flush=True)
     grad = grads[0]  # the config's: the per-seed table's target

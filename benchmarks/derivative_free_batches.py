@@ -36,16 +36,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from _common import table
+from _common import first_reaching, heldout_by, table
 
 #: Scores in the moving window of the "settled" reading.
 WINDOW = 5
-
-
-def first_reaching(curve: list[dict], cost: float, key: str = "heldout_cost") -> int | None:
-    """The simulations at the first entry of ``curve`` whose ``key`` is at or below
-    ``cost`` (None: never)."""
-    return next((c["simulations"] for c in curve if c[key] <= cost), None)
 
 
 def settled(curve: list[dict]) -> list[dict]:
@@ -100,8 +94,7 @@ def pair(seed_cost: float, grad: dict, seeds: list[dict], at_multiple: int = 10)
         if row["simulations_run"] < at:  # its budget ended first: no reading at 10x
             continue
         covered += 1
-        within = [h["heldout_cost"] for h in history if h["simulations"] <= at]
-        better += float(np.mean(within[-WINDOW:])) <= grad["heldout_last5"]
+        better += float(np.mean(heldout_by(history, at)[-WINDOW:])) <= grad["heldout_last5"]
     median = lambda v: float(np.median(v)) if v else None  # noqa: E731
     return {
         "median": median(ratios),
@@ -130,8 +123,8 @@ def check_comparable(runs: list[dict]) -> None:
     batches = [r["train_batch"] for r in runs]
     if len(set(batches)) != len(batches):
         raise SystemExit(f"two runs at the same batch ({sorted(batches)}): give one of each")
-    for key in ("score_every", "quick"):
-        values = {r["options"].get(key, 1 if key == "score_every" else False) for r in runs}
+    for key, default in (("score_every", 1), ("quick", False)):
+        values = {r["options"].get(key, default) for r in runs}
         if len(values) != 1:
             raise SystemExit(f"the runs differ in {key} ({sorted(values)}): rerun them alike")
     if len({r.get("at_multiple", 10) for r in runs}) != 1:
@@ -181,16 +174,7 @@ def budgets(runs: list[dict]) -> list[dict]:
     common = min(r["budget_simulations"] for r in runs)
     out = []
     for r in runs:
-        by = [
-            float(
-                np.mean(
-                    [h["heldout_cost"] for h in s["history"] if h["simulations"] <= common][
-                        -WINDOW:
-                    ]
-                )
-            )
-            for s in r["seeds"]
-        ]
+        by = [float(np.mean(heldout_by(s["history"], common)[-WINDOW:])) for s in r["seeds"]]
         last = [
             float(np.mean([h["heldout_cost"] for h in s["history"][-WINDOW:]])) for s in r["seeds"]
         ]

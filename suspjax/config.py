@@ -1034,7 +1034,7 @@ def _check_sanity(cfg: dict) -> None:
         )
         _check_budget(train["batch"], n_train, "tuning.train_roads.batch")
         if tuning["cost"]["reference_roads"] is not None:  # null: at most the batch's, or 8
-            _check_budget(reference_roads(tuning), n_train, "tuning.cost.reference_roads")
+            _check_budget(tuning["cost"]["reference_roads"], n_train, "tuning.cost.reference_roads")
 
 
 def read_yaml(path: str | Path) -> Any:
