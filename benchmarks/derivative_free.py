@@ -42,11 +42,24 @@ every 5 generations (``--score-every 5``, what runs 1–26 did, with seed 1 only
 is found only to within 5 × 240 simulations, and a mean's held-out cost that dips below the
 target between two scores is not seen.
 
+``--lbfgs``: the gradient tuner is ``optimiser: lbfgs`` instead of the config's adam
+(:func:`lbfgs_spec`: at most 60 steps, plateau patience 10, the config's min_delta), which
+minimises the cost on one fixed batch of training roads (suspjax.tuning's
+``make_lbfgs_step``) and runs one closed-loop simulation of the batch per line-search
+trial: its count is the sum of its steps' ``evaluations`` × the batch, not its steps × the
+batch. ``--lbfgs-warmup W`` (with ``--lbfgs``): its first W steps are adam's on fresh roads
+(the config's learning rate, constant, and clip), then L-BFGS on the batch
+``fold_in(key, W)`` (``warmup_steps``; the steps limit 60 + W). ``--no-cma``: run and
+save only the gradient tuner's streams (CMA-ES is deterministic:
+``derivative_free_batches.py`` reads such a run against another run's CMA-ES seeds at any
+batch, so a second gradient optimiser needs no CMA-ES rerun).
+
 A run pairs the two tuners at one batch; ``benchmarks/derivative_free_batches.py`` reads
 saved runs at several batches against each other (each tuner at the batch that suits it).
 
     python benchmarks/derivative_free.py [--quick] [--seeds 1,2,3] [--score-every N]
-        [--tuner-streams N] [--train-batch N] [--cma-budget N] [--flag]
+        [--tuner-streams N] [--train-batch N] [--cma-budget N] [--lbfgs [--lbfgs-warmup W]]
+        [--no-cma] [--flag]
 """
 
 from __future__ import annotations
@@ -65,6 +78,9 @@ OPTS = setup(
         "--tuner-streams": 1,
         "--train-batch": 1,
         "--cma-budget": 1,
+        "--lbfgs": 0,
+        "--lbfgs-warmup": 1,
+        "--no-cma": 0,
     },
 )
 
@@ -99,6 +115,11 @@ TUNER_STREAMS = int_option(sys.argv[1:], "--tuner-streams") or 5
 TRAIN_BATCH = int_option(sys.argv[1:], "--train-batch")
 #: CMA-ES's budget in simulations per seed; None: 40x the gradient tuner's run (10x quick).
 CMA_BUDGET = int_option(sys.argv[1:], "--cma-budget")
+USE_LBFGS = "--lbfgs" in sys.argv[1:]
+LBFGS_WARMUP = int_option(sys.argv[1:], "--lbfgs-warmup", minimum=0) or 0
+if LBFGS_WARMUP and not USE_LBFGS:
+    raise SystemExit(f"--lbfgs-warmup {LBFGS_WARMUP}: only with --lbfgs")
+NO_CMA = "--no-cma" in sys.argv[1:]
 
 import cma  # noqa: E402
 import jax  # noqa: E402
@@ -111,7 +132,28 @@ from tuning import heldout_total, setup_config, tuning_loss  # noqa: E402
 from suspjax import fast  # noqa: E402
 from suspjax.parameterise import split  # noqa: E402
 from suspjax.tune_setup import road_sampler  # noqa: E402
-from suspjax.tuning import make_optimiser, make_step, tune  # noqa: E402
+from suspjax.tuning import OptimiserSpec, make_stepper, tune  # noqa: E402
+
+
+def lbfgs_spec(config_spec: OptimiserSpec, warmup: int = 0) -> OptimiserSpec:
+    """``--lbfgs``'s gradient tuner: L-BFGS, at most 60 steps after ``warmup`` adam steps
+    (the config's learning rate and clip), patience 10 (its cost on one fixed batch is
+    exact: no smoothing), the config's min_delta."""
+    return OptimiserSpec(
+        name="lbfgs",
+        learning_rate=config_spec.learning_rate,
+        clip_norm=config_spec.clip_norm,
+        steps=60 + warmup,
+        patience=10,
+        min_delta=config_spec.min_delta,
+        warmup_steps=warmup,
+    )
+
+
+def optimiser_label(spec: OptimiserSpec) -> str:
+    """The gradient tuner's name in the JSON (and the batch reader's tables)."""
+    warmup = f", warm-up {spec.warmup_steps}" if spec.warmup_steps else ""
+    return spec.name + warmup
 
 
 def heldout_scorer(s):
@@ -131,20 +173,18 @@ def tuner_key(s, stream: int):
 
 
 def replay_step(s):
-    """``(loss, optimiser, step)``: the step that tune compiles (same loss, optimiser,
-    roads, options), built once for every road stream's replay (the key and the step index
-    are its arguments)."""
+    """``(loss, stepper)``: the step that tune compiles (same loss, optimiser, roads,
+    options: suspjax.tuning.make_stepper), built once for every road stream's replay (the
+    key and the step index are its arguments)."""
     loss = tuning_loss(s)
-    optimiser = make_optimiser(s["opt"])
-    step = make_step(loss, optimiser, s["setup"].sample_roads, compiler_options="auto")
-    return loss, optimiser, step
+    return loss, make_stepper(loss, s["opt"], s["setup"].sample_roads, compiler_options="auto")
 
 
 def gradient_run(s, score, replay, stream: int = 0):
     """The gradient tuner as python -m suspjax.tune runs it (on ``stream``'s training
     roads), then its steps replayed (``replay``: from :func:`replay_step`) with the held-out
     cost scored after every SCORE_EVERY of them."""
-    loss, optimiser, step_fn = replay
+    loss, stepper = replay
     key = tuner_key(s, stream)
     t0 = time.perf_counter()
     result = tune(
@@ -153,15 +193,16 @@ def gradient_run(s, score, replay, stream: int = 0):
     wall = time.perf_counter() - t0
     steps = len(result.history)
     free_raw, fixed = split(s["tunable"].raw, s["tunable"].free)
-    opt_state = optimiser.init(free_raw)
+    opt_state = stepper.init(free_raw)
     curve = []
+    sims = 0
     for index in range(steps):
-        free_raw, opt_state, _ = step_fn(free_raw, opt_state, key, index)
+        free_raw, opt_state, info = stepper.step(free_raw, opt_state, key, index)
+        # one simulation of the batch per value-and-gradient evaluation (lbfgs: per trial)
+        sims += int(info["evaluations"]) * s["batch"]
         if (index + 1) % SCORE_EVERY == 0 or index + 1 == steps:
             held = score({**fixed, **free_raw})
-            curve.append(
-                {"step": index + 1, "simulations": (index + 1) * s["batch"], "heldout_cost": held}
-            )
+            curve.append({"step": index + 1, "simulations": sims, "heldout_cost": held})
     same = all(
         np.array_equal(np.asarray(a), np.asarray(b))
         for a, b in zip(
@@ -181,7 +222,8 @@ def gradient_run(s, score, replay, stream: int = 0):
         "wall_s": wall,
         "heldout_cost": target,
         "heldout_last5": last5,  # its last 5 scores' mean, as CMA-ES's is read below
-        "simulations_run": steps * s["batch"],
+        "simulations_run": sims,
+        "optimiser": optimiser_label(s["opt"]),
         "simulations_to_target": first_reaching(curve, target),
         "replay_equals_tune": bool(same),
         "curve": curve,
@@ -333,6 +375,8 @@ def main():
                 s["setup"].dtype,
             )
         )
+    if USE_LBFGS:
+        s["opt"] = lbfgs_spec(s["opt"], LBFGS_WARMUP)
     s["population_cost"] = population_cost_fn(s)
     score = heldout_scorer(s)
     seed_cost = score(s["tunable"].raw)  # the thesis FLC's, where both tuners start
@@ -341,6 +385,8 @@ def main():
     for g in grads:
         print({k: v for k, v in g.items() if k != "curve"}, flush=True)
     grad = grads[0]  # the config's: the per-seed table's target
+    if NO_CMA:
+        return gradient_only(s, seed_cost, grads)
     target, grad_sims = grad["heldout_cost"], grad["simulations_to_target"]
     budget = CMA_BUDGET or (10 if OPTS["quick"] else 40) * grad["simulations_run"]
     rows = []
@@ -370,6 +416,8 @@ def main():
             "tuner_streams": TUNER_STREAMS,
             "train_batch": s["batch"],
             "cma_budget": CMA_BUDGET,
+            "gradient_optimiser": optimiser_label(s["opt"]),
+            "cma": True,
         },
         "optimiser": f"CMA-ES (cma {cma.__version__})",
         "popsize": rows[0]["popsize"],
@@ -469,6 +517,50 @@ def main():
         f"({grad['heldout_last5']:.4f}) in "
         f"{payload['seeds_better_at_multiple']} of {len(rows)} seeds"
     )
+
+
+def gradient_only(s, seed_cost: float, grads: list[dict]) -> None:
+    """``--no-cma``: save and print the gradient tuner's streams only (for
+    derivative_free_batches.py to read against another run's CMA-ES seeds)."""
+    payload = {
+        "machine": machine(),
+        "options": {
+            **OPTS,
+            "score_every": SCORE_EVERY,
+            "tuner_streams": TUNER_STREAMS,
+            "train_batch": s["batch"],
+            "gradient_optimiser": optimiser_label(s["opt"]),
+            "cma": False,
+        },
+        "seed_heldout_cost": seed_cost,
+        "target_heldout_cost": grads[0]["heldout_cost"],
+        "gradient": grads[0],
+        "gradient_streams": grads[1:],
+        "seeds": [],
+        "tuner_streams": [
+            {k: g[k] for k in ("stream", "heldout_cost", "heldout_last5", "simulations_to_target")}
+            for g in grads
+        ],
+    }
+    write_json("derivative_free", payload)
+    print(
+        table(
+            [
+                {**g, "heldout_cost": f"{g['heldout_cost']:.4f}", "last5": g["heldout_last5"]}
+                for g in grads
+            ],
+            [
+                ("stream", "road stream"),
+                ("steps", "steps"),
+                ("stopped", "stopped by"),
+                ("heldout_cost", "final held-out cost"),
+                ("simulations_to_target", "simulations to it"),
+                ("simulations_run", "simulations run"),
+                ("wall_s", "tune wall s"),
+            ],
+        )
+    )
+    print(f"the seed FLC's held-out cost {seed_cost:.4f}; no CMA-ES (--no-cma)")
 
 
 if __name__ == "__main__":

@@ -25,8 +25,11 @@ last 5 scores at the end of it.
 
     python benchmarks/derivative_free_batches.py DIR [DIR ...]
 
-Each DIR holds a ``derivative_free.json`` (e.g. ``benchmarks/results/run32/batch8``), each
-at its own batch, all scored alike (the same ``--score-every``, neither ``--quick``).
+Each DIR holds a ``derivative_free.json`` (e.g. ``benchmarks/results/run32/batch8``), all
+scored alike (the same ``--score-every``, neither ``--quick``). A gradient tuner is its
+batch and optimiser (``--lbfgs`` runs are labelled "N (lbfgs)"), one run each; a run saved
+with ``--no-cma`` has gradient tuner streams only, and the CMA-ES side is the runs that
+have seeds, one run per batch.
 """
 
 from __future__ import annotations
@@ -59,10 +62,26 @@ def load(folder: str) -> dict:
     run = json.loads(path.read_text())
     if "tuner_streams" not in run:
         raise SystemExit(f"{path}: written before --tuner-streams; rerun derivative_free.py")
-    # runs before --train-batch used the config's 16 roads
+    # runs before --train-batch used the config's 16 roads, before --lbfgs its adam
     run["train_batch"] = run["options"].get("train_batch", 16)
+    run["gradient_optimiser"] = run["options"].get("gradient_optimiser", "adam")
     run["folder"] = folder
     return run
+
+
+def label(run: dict) -> str:
+    """The gradient tuner of ``run``: its batch, and its optimiser where not adam."""
+    opt = run["gradient_optimiser"]
+    return str(run["train_batch"]) + ("" if opt == "adam" else f" ({opt})")
+
+
+def order(run: dict) -> tuple:
+    return (run["gradient_optimiser"] != "adam", run["gradient_optimiser"], run["train_batch"])
+
+
+def cma_runs(runs: list[dict]) -> list[dict]:
+    """The runs with CMA-ES seeds (not ``--no-cma``)."""
+    return [r for r in runs if r["seeds"]]
 
 
 def streams(run: dict) -> list[dict]:
@@ -119,10 +138,16 @@ def spread(values: list, digits: int = 1) -> str:
 
 
 def check_comparable(runs: list[dict]) -> None:
-    """Refuse runs that do not compare: a batch twice, other scoring, another cost."""
-    batches = [r["train_batch"] for r in runs]
+    """Refuse runs that do not compare: a gradient tuner (batch and optimiser) twice,
+    CMA-ES at a batch twice, none with CMA-ES, other scoring, another cost."""
+    tuners = [label(r) for r in runs]
+    if len(set(tuners)) != len(tuners):
+        raise SystemExit(f"two runs of one gradient tuner ({sorted(tuners)}): give one of each")
+    batches = [r["train_batch"] for r in cma_runs(runs)]
+    if not batches:
+        raise SystemExit("no run has CMA-ES seeds (all --no-cma): give one that has")
     if len(set(batches)) != len(batches):
-        raise SystemExit(f"two runs at the same batch ({sorted(batches)}): give one of each")
+        raise SystemExit(f"two CMA-ES runs at the same batch ({sorted(batches)}): give one of each")
     for key, default in (("score_every", 1), ("quick", False)):
         values = {r["options"].get(key, default) for r in runs}
         if len(values) != 1:
@@ -140,17 +165,18 @@ def cross(runs: list[dict]) -> list[dict]:
     at_multiple = runs[0].get("at_multiple", 10)
     rows = []
     for g in runs:
-        for c in runs:
+        for c in cma_runs(runs):
             pairs = [pair(seed_cost, grad, c["seeds"], at_multiple) for grad in streams(g)]
             covered = sum(p["covered"] for p in pairs)
             n_pairs = len(pairs) * len(c["seeds"])
             rows.append(
                 {
-                    "gradient_batch": g["train_batch"],
+                    "gradient_batch": label(g),
                     "gradient_heldout": spread([s["heldout_cost"] for s in streams(g)], 4),
                     "gradient_simulations": spread(
                         [s["simulations_to_target"] for s in streams(g)], 0
                     ),
+                    "gradient_run": spread([s["simulations_run"] for s in streams(g)], 0),
                     "cma_batch": c["train_batch"],
                     "ratio": spread([p["median"] for p in pairs]),
                     "generations": spread([p["generations"] for p in pairs], 0),
@@ -171,6 +197,7 @@ def cross(runs: list[dict]) -> list[dict]:
 def budgets(runs: list[dict]) -> list[dict]:
     """Each run's CMA-ES budget and its seeds' last WINDOW scores at its end, and by the
     smallest budget of the runs (an equal number of simulations)."""
+    runs = cma_runs(runs)
     common = min(r["budget_simulations"] for r in runs)
     out = []
     for r in runs:
@@ -210,7 +237,7 @@ def matrix(rows: list[dict], key: str, count: str | None = None) -> str:
         + " |",
         "|---" * (len(cma) + 1) + "|",
     ]
-    for g in sorted({r["gradient_batch"] for r in rows}):
+    for g in dict.fromkeys(r["gradient_batch"] for r in rows):  # in the runs' order
         cells = {r["cma_batch"]: cell(r) for r in rows if r["gradient_batch"] == g}
         lines.append(f"| {g} | " + " | ".join(cells[b] for b in cma) + " |")
     return "\n".join(lines)
@@ -220,15 +247,16 @@ def main(argv: list[str]) -> None:
     if not argv or any(a.startswith("-") for a in argv):
         print(__doc__)
         raise SystemExit(0 if argv and argv[0] in ("-h", "--help") else 2)
-    runs = sorted((load(folder) for folder in argv), key=lambda r: r["train_batch"])
+    runs = sorted((load(folder) for folder in argv), key=order)
     rows = cross(runs)
     print(
         table(
             rows,
             [
-                ("gradient_batch", "gradient tuner: roads per step"),
+                ("gradient_batch", "gradient tuner: roads per step (optimiser)"),
                 ("gradient_heldout", "its final held-out cost: median (range)"),
                 ("gradient_simulations", "its simulations to it"),
+                ("gradient_run", "its simulations run"),
                 ("cma_batch", "CMA-ES: roads per candidate"),
                 ("ratio", "CMA-ES / gradient, first crossing: median of the streams' medians"),
                 ("generations", "CMA-ES's generations to it"),

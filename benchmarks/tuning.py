@@ -12,7 +12,14 @@ step drawn from ``fold_in(key, step)`` (the same roads), early stop on a plateau
 * ``per-road roads + per-road loss`` — what ``python -m suspjax.tune`` ran before it used
   ``suspjax.tune_setup`` (the fast roads), timed over
   its first steps (``--quick``: 5, else 15) and extrapolated to the same step count
-  (marked as such).
+  (marked as such);
+* ``lbfgs, N fixed roads`` (N = 4, 16) — the config with ``optimiser: {name: lbfgs,
+  warmup_steps: 10, steps: 70, patience: 10}`` (10 adam steps on fresh roads, the config's
+  learning rate, constant, then L-BFGS on one fixed batch: docs/TUNING.md) and
+  ``train_roads.batch: N`` (the cost and its references the config's 16-road ones), the
+  fast roads and loss. Its simulations are its evaluations × N (one per line-search
+  trial), and its first step's time is adam's compile; L-BFGS's compile falls in the
+  step after the warm-up (``first_lbfgs_step_s``).
 
 Wall time includes compilation. The held-out cost is the config's ``iso_c_heldout`` scenario
 (8 roads × 5 s, seed 101), scored by the same cost.
@@ -39,8 +46,8 @@ from suspjax import roads as road_lib  # noqa: E402
 from suspjax.build import build_all  # noqa: E402
 from suspjax.config import load_config, read_yaml  # noqa: E402
 from suspjax.parameterise import family_groups, make_tunable  # noqa: E402
-from suspjax.tune_setup import make_tuning_loss, tuning_setup  # noqa: E402
-from suspjax.tuning import tune  # noqa: E402
+from suspjax.tune_setup import make_tuning_loss, road_sampler, tuning_setup  # noqa: E402
+from suspjax.tuning import OptimiserSpec, tune  # noqa: E402
 
 
 def setup_config():
@@ -105,9 +112,12 @@ def heldout_cost(s, params):
     return float(heldout_total(s, params))
 
 
-def run_variant(s, label, roads_kind, loss_kind, max_steps=None):
+def run_variant(s, label, roads_kind, loss_kind, max_steps=None, opt=None, batch=None):
     dt, train, setup = s["dt"], s["train"], s["setup"]
-    if roads_kind == "fast":
+    batch = batch or train["batch"]
+    if batch != train["batch"]:
+        sample_roads = road_sampler(train["duration"], dt, batch, setup.road_options, setup.dtype)
+    elif roads_kind == "fast":
         sample_roads = setup.sample_roads  # what python -m suspjax.tune uses now
     else:
         t_train = road_lib.time_grid(train["duration"], dt, dtype=setup.dtype)
@@ -118,7 +128,8 @@ def run_variant(s, label, roads_kind, loss_kind, max_steps=None):
             )
 
     loss = tuning_loss(s, use_fast=loss_kind == "fast")
-    opt = s["opt"] if max_steps is None else s["opt"]._replace(steps=max_steps)
+    opt = opt or s["opt"]
+    opt = opt if max_steps is None else opt._replace(steps=max_steps)
     t0 = time.perf_counter()
     result = tune(
         s["tunable"], loss, sample_roads, opt, key=s["key"], vehicle=s["vehicle"], label=label[:16]
@@ -127,6 +138,12 @@ def run_variant(s, label, roads_kind, loss_kind, max_steps=None):
     history = result.history
     first = history[0]["wall_time"]  # includes the compile of the step
     per_step = (history[-1]["wall_time"] - first) / max(len(history) - 1, 1)
+    warmup = opt.warmup_steps if opt.name == "lbfgs" else 0
+    extra = {}
+    if warmup and len(history) > warmup:  # the step that compiled L-BFGS's
+        extra["first_lbfgs_step_s"] = (
+            history[warmup]["wall_time"] - history[warmup - 1]["wall_time"]
+        )
     return {
         "row": label,
         "steps": len(history),
@@ -137,7 +154,11 @@ def run_variant(s, label, roads_kind, loss_kind, max_steps=None):
         "train_cost_first": history[0]["cost"],
         "train_cost_last_smoothed": history[-1]["smoothed_cost"],
         "heldout_cost": heldout_cost(s, result.params),
-        "simulations": len(history) * train["batch"],
+        "optimiser": opt.name,
+        "batch": batch,
+        # one simulation of the batch per evaluation (lbfgs: per line-search trial)
+        "simulations": int(sum(h["evaluations"] for h in history)) * batch,
+        **extra,
         "raw": jax.tree_util.tree_map(lambda x: np.asarray(x).tolist(), result.raw),
     }
 
@@ -164,6 +185,22 @@ def main():
     )
     rows.append(partial)
     print({k: v for k, v in rows[-1].items() if k != "raw"}, flush=True)
+    lbfgs = OptimiserSpec(
+        name="lbfgs",
+        learning_rate=s["opt"].learning_rate,
+        clip_norm=s["opt"].clip_norm,
+        steps=70,
+        patience=10,
+        min_delta=s["opt"].min_delta,
+        warmup_steps=10,
+    )
+    for batch in (4, 16):
+        rows.append(
+            run_variant(
+                s, f"lbfgs, {batch} fixed roads", "fast", "fast", cap, opt=lbfgs, batch=batch
+            )
+        )
+        print({k: v for k, v in rows[-1].items() if k != "raw"}, flush=True)
     payload = {"machine": machine(), "options": OPTS, "seed_heldout_cost": seed_cost, "rows": rows}
     write_json("tuning", payload)
     print(
@@ -177,6 +214,8 @@ def main():
                 ("first_step_s", "1st step (compile) s"),
                 ("per_step_s", "s/step"),
                 ("heldout_cost", "held-out cost"),
+                ("simulations", "simulations"),
+                ("first_lbfgs_step_s", "1st L-BFGS step s"),
                 ("extrapolated_wall_s_to_same_steps", "extrapolated s"),
             ],
         )

@@ -626,10 +626,17 @@ TUNING = Section(
                     maximum=600.0,
                     doc="length of each training road",
                 ),
-                Key("batch", "int", 8, minimum=1, maximum=100000, doc="roads per step, resampled"),
+                Key(
+                    "batch",
+                    "int",
+                    8,
+                    minimum=1,
+                    maximum=100000,
+                    doc="roads per step, resampled (lbfgs: the one fixed batch)",
+                ),
                 Key("fade_in", "float", 0.5, unit="s", minimum=0.0, doc="smooth road start"),
             ),
-            doc="Training roads: random ISO 8608 roads, a fresh batch each step.",
+            doc="Training roads: random ISO 8608 roads, a fresh batch each step (lbfgs: one).",
         ),
         Section(
             "optimiser",
@@ -638,18 +645,31 @@ TUNING = Section(
                     "name",
                     "str",
                     "adam",
-                    choices=("adam", "adamw", "sgd", "lion"),
-                    doc="optax optimiser",
+                    choices=("adam", "adamw", "sgd", "lion", "lbfgs"),
+                    doc="optax optimiser (lbfgs: on one fixed batch of training roads, "
+                    "with a line search; see docs/TUNING.md)",
                 ),
-                Key("learning_rate", "float", 0.05, **_pos, doc="(peak) learning rate"),
+                Key(
+                    "learning_rate",
+                    "float",
+                    0.05,
+                    **_pos,
+                    doc="(peak) learning rate (lbfgs: its warm-up's)",
+                ),
                 Key(
                     "schedule",
                     "str",
                     "constant",
                     choices=("constant", "cosine", "exponential"),
-                    doc="learning-rate schedule over the steps",
+                    doc="learning-rate schedule over the steps (lbfgs: constant only)",
                 ),
-                Key("clip_norm", "float", 1.0, **_pos, doc="global gradient-norm clip"),
+                Key(
+                    "clip_norm",
+                    "float",
+                    1.0,
+                    **_pos,
+                    doc="global gradient-norm clip (lbfgs: its warm-up's)",
+                ),
                 Key("steps", "int", 150, minimum=1, maximum=1000000, doc="maximum steps"),
                 Key("patience", "int", 40, minimum=1, doc="plateau: steps without improvement"),
                 Key(
@@ -658,6 +678,14 @@ TUNING = Section(
                     1e-3,
                     minimum=0.0,
                     doc="plateau: relative improvement that counts",
+                ),
+                Key(
+                    "warmup_steps",
+                    "int",
+                    0,
+                    minimum=0,
+                    doc="lbfgs only: adam steps on fresh roads first (learning_rate, "
+                    "clip_norm), counted in steps",
                 ),
             ),
             doc="The optax loop.",
@@ -798,6 +826,26 @@ TUNE_SCHEMA = Section(
 
 def _check_tuning(cfg: dict) -> None:
     from suspjax.parameterise import family_groups
+
+    opt = cfg["tuning"]["optimiser"]
+    if opt["name"] == "lbfgs" and opt["schedule"] != "constant":
+        raise ConfigError(
+            "tuning.optimiser.schedule",
+            opt["schedule"],
+            "lbfgs takes no schedule (its line search sets each step's length); allowed: constant",
+        )
+    if opt["warmup_steps"] and opt["name"] != "lbfgs":
+        raise ConfigError(
+            "tuning.optimiser.warmup_steps",
+            opt["warmup_steps"],
+            f"only lbfgs has a warm-up; with {opt['name']} allowed: 0",
+        )
+    if opt["warmup_steps"] >= opt["steps"]:
+        raise ConfigError(
+            "tuning.optimiser.warmup_steps",
+            opt["warmup_steps"],
+            f"must be < tuning.optimiser.steps ({opt['steps']})",
+        )
 
     by_name = {c["name"]: c for c in cfg["controllers"]}
     names = set(by_name)

@@ -86,7 +86,7 @@ def cost_history_figure(histories: dict):
         )
     ax.set_xlabel("optimiser step")
     ax.set_ylabel("training cost [-] (passive seed = ride + handling + travel weights)")
-    ax.set_title("Tuning cost history (fresh training roads every step)")
+    ax.set_title("Tuning cost history (the training batch of each step)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

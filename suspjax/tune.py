@@ -94,7 +94,15 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
         seed = by_name[item["controller"]]
         name = item["name"] or f"{seed.name}_tuned"
         free = tuple(item["free"] or family_groups(seed.spec))
-        tunable = make_tunable(seed.spec, seed.params, model, free)
+        # The seed in the simulation's dtype (a float32 config run where x64 is on, as in
+        # a notebook, would otherwise mix float64 seed values into a float32 closed loop).
+        seed_params = jax.tree_util.tree_map(
+            lambda x: (
+                jnp.asarray(x, dtype) if jnp.issubdtype(jnp.result_type(x), jnp.floating) else x
+            ),
+            seed.params,
+        )
+        tunable = make_tunable(seed.spec, seed_params, model, free)
         raw0 = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), tunable.raw)
         tunable = tunable._replace(raw=raw0)
         if item["robust"]:  # a fresh vehicle per training road (suspjax.robust)

@@ -115,7 +115,8 @@ def optimiser_spec(o: dict):
         o["steps"],
         o["patience"],
         o["min_delta"],
-    )
+        warmup_steps=o["warmup_steps"],
+    )  # smoothing: by the optimiser (OptimiserSpec.plateau_smoothing)
 
 
 def tuning_setup(cfg: dict, model, vehicle) -> TuningSetup:

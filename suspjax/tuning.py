@@ -1,4 +1,4 @@
-"""The gradient tuner: optax loop, resampled training roads, checkpoints, resume, plateau stop.
+"""The gradient tuner: optax loop, training roads, checkpoints, resume, plateau stop.
 
 One jitted step: sample a batch of training roads from ``fold_in(key, step)`` (so a
 resumed run sees exactly the roads an uninterrupted one would), simulate the closed
@@ -6,6 +6,12 @@ loop over the batch (vmapped, ``jax.checkpoint`` per time step to keep reverse-m
 memory small), take ``value_and_grad`` of the mean cost, and apply the optax update.
 A non-finite gradient skips the update (the parameters are never poisoned) and is
 reported in the history. Checkpoints and ``history.csv`` are written atomically.
+
+``lbfgs`` (:func:`make_lbfgs_step`) is the exception to the fresh roads: L-BFGS builds its
+curvature estimate from gradient differences and its zoom line search compares costs, both
+of which assume one objective, so it minimises the cost on one fixed batch (step 0's roads,
+``fold_in(key, 0)``: a sample-average approximation) and each step costs one
+value-and-gradient evaluation per line-search trial (the ``evaluations`` column).
 """
 
 from __future__ import annotations
@@ -42,13 +48,26 @@ HISTORY_FIELDS = (
     "force_penalty",
     "grad_norm",
     "skipped",
+    "evaluations",
     "smoothed_cost",
     "wall_time",
 )
 
 
+#: The optimisers of :class:`OptimiserSpec` (``lbfgs``: on one fixed batch of roads).
+OPTIMISERS = ("adam", "adamw", "sgd", "lion", "lbfgs")
+
+
 class OptimiserSpec(NamedTuple):
-    """Optimiser settings (from the config's ``tuning`` section)."""
+    """Optimiser settings (from the config's ``tuning`` section).
+
+    ``smoothing`` is the plateau test's exponential smoothing of the step costs (None: 0.9
+    for the optimisers on fresh roads, whose step costs are noisy; 0 for ``lbfgs``, whose
+    cost on its fixed batch is exact). ``memory_size``: L-BFGS's curvature pairs.
+    ``warmup_steps`` (``lbfgs`` only): that many adam steps on fresh roads first, at
+    ``learning_rate`` (constant) with ``clip_norm``; L-BFGS's own steps use neither (its
+    line search sets each step's length) and no ``schedule``.
+    """
 
     name: str = "adam"
     learning_rate: float = 0.05
@@ -57,11 +76,31 @@ class OptimiserSpec(NamedTuple):
     steps: int = 150
     patience: int = 40
     min_delta: float = 1e-3
-    smoothing: float = 0.9
+    smoothing: float | None = None
+    memory_size: int = 10
+    warmup_steps: int = 0
+
+    @property
+    def plateau_smoothing(self) -> float:
+        if self.smoothing is not None:
+            return self.smoothing
+        return 0.0 if self.name == "lbfgs" else 0.9
 
 
 def make_optimiser(spec: OptimiserSpec) -> optax.GradientTransformation:
-    """``optax.chain(clip_by_global_norm, <optimiser>(schedule))``."""
+    """``optax.chain(clip_by_global_norm, <optimiser>(schedule))``; for ``lbfgs``,
+    ``optax.lbfgs`` (zoom line search, ``spec.memory_size`` pairs) alone."""
+    if spec.name not in OPTIMISERS:
+        raise ValueError(f"optimiser {spec.name!r} is not one of {', '.join(OPTIMISERS)}")
+    if spec.warmup_steps and spec.name != "lbfgs":
+        raise ValueError(f"warmup_steps={spec.warmup_steps}: only lbfgs has a warm-up; use 0")
+    if spec.name == "lbfgs":
+        if spec.schedule != "constant":
+            raise ValueError(
+                f"schedule {spec.schedule!r}: lbfgs takes none (its line search sets each "
+                "step's length); use 'constant'"
+            )
+        return optax.lbfgs(memory_size=spec.memory_size)
     if spec.schedule == "constant":
         lr = spec.learning_rate
     elif spec.schedule == "cosine":
@@ -74,6 +113,38 @@ def make_optimiser(spec: OptimiserSpec) -> optax.GradientTransformation:
         spec.name
     ](lr)
     return optax.chain(optax.clip_by_global_norm(spec.clip_norm), base)
+
+
+def _jit_step(step: Callable, compiler_options: dict | str | None) -> Callable:
+    if compiler_options == "auto":
+        compiler_options = fast_compile_options()
+    elif compiler_options is not None and not isinstance(compiler_options, dict):
+        raise ValueError(
+            f"compiler_options={compiler_options!r}: allowed are 'auto', None or a dict"
+        )
+    if compiler_options:
+        return jax.jit(step, compiler_options=compiler_options)
+    return jax.jit(step)
+
+
+def _guarded(value, grads, free_raw, opt_state, update):
+    """Apply ``update(grads) -> (new_raw, new_state)`` only where the cost and gradient are
+    finite: a non-finite one leaves parameters and optimiser state untouched."""
+    grad_norm = optax.tree_utils.tree_norm(grads)
+    finite = jnp.isfinite(grad_norm) & jnp.isfinite(value)
+    grads = jax.tree_util.tree_map(lambda g: jnp.where(finite, g, 0.0), grads)
+    new_raw, new_state = update(grads)
+    keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
+    new_raw = jax.tree_util.tree_map(keep, new_raw, free_raw)
+    new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
+    return new_raw, new_state, grad_norm, finite
+
+
+def init_state(optimiser: optax.GradientTransformation, free_raw) -> Any:
+    """``optimiser.init(free_raw)`` with every leaf strongly typed: ``optax.lbfgs``'s holds
+    weak-typed scalars, the step's outputs do not, and a step fed both would compile twice."""
+    state = optimiser.init(free_raw)
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.asarray(x).dtype), state)
 
 
 class TuneResult(NamedTuple):
@@ -125,34 +196,152 @@ def make_step(
             top-level caller may ask for options: ``jax.jit`` refuses them on a jit nested
             in another (a step called inside a user's jitted function needs ``None``).
     """
-    if compiler_options == "auto":
-        compiler_options = fast_compile_options()
-    elif compiler_options is not None and not isinstance(compiler_options, dict):
-        raise ValueError(
-            f"compiler_options={compiler_options!r}: allowed are 'auto', None or a dict"
-        )
 
     def step(free_raw, opt_state, key, index):
         roads = sample_roads(threefry.fold_in(key, index))
         (value, terms), grads = jax.value_and_grad(loss, has_aux=True)(free_raw, roads)
+
+        def update(g):
+            updates, new_state = optimiser.update(g, opt_state, free_raw)
+            return optax.apply_updates(free_raw, updates), new_state
+
+        new_raw, new_state, grad_norm, finite = _guarded(value, grads, free_raw, opt_state, update)
+        info = {"cost": value, **terms, "grad_norm": grad_norm, "skipped": ~finite}
+        return new_raw, new_state, {**info, "evaluations": jnp.ones((), jnp.int32)}
+
+    return _jit_step(step, compiler_options)
+
+
+def make_lbfgs_step(
+    loss: Callable,
+    optimiser: optax.GradientTransformation,
+    sample_roads: Callable,
+    *,
+    roads_index: int = 0,
+    compiler_options: dict | str | None = None,
+) -> Callable:
+    """:func:`make_step` for ``optax.lbfgs`` (same signature and outputs): every step
+    minimises the cost on one fixed batch, ``sample_roads(fold_in(key, roads_index))``
+    (``index`` does not choose the roads), and reuses the value and gradient the previous step's
+    line search ended with (``optax.value_and_grad_from_state``; only the first step
+    evaluates them anew). A non-finite cost or gradient at the step's start runs no line
+    search, and a line search that ends on a non-finite point is not taken: either way the
+    parameters and state stay as they were (``skipped``), and since the batch is fixed the
+    next step would do the same again, so :func:`tune` stops there (``"non_finite"``).
+
+    ``info["evaluations"]``: the value-and-gradient evaluations of the closed loop over the
+    batch this step ran (the line search's trials, plus the fresh start's). The cost terms
+    are NaN: the line search keeps the total cost only, and a forward pass for them would
+    cost a simulation of the batch per step.
+    """
+
+    def step(free_raw, opt_state, key, index):
+        del index  # one objective: the roads never change
+        roads = sample_roads(threefry.fold_in(key, roads_index))
+
+        def like_raw(p):
+            # optax's line search works in the default float type (float64 where x64 is
+            # on): its trial points go back to the parameters' own dtype, as the loss wants
+            return jax.tree_util.tree_map(lambda x, ref: x.astype(ref.dtype), p, free_raw)
+
+        def value_fn(p):
+            return loss(like_raw(p), roads)[0]
+
+        fresh = ~jnp.isfinite(optax.tree.get(opt_state, "value"))
+        value, grads = optax.value_and_grad_from_state(value_fn)(free_raw, state=opt_state)
         grad_norm = optax.tree_utils.tree_norm(grads)
         finite = jnp.isfinite(grad_norm) & jnp.isfinite(value)
-        grads = jax.tree_util.tree_map(lambda g: jnp.where(finite, g, 0.0), grads)
-        updates, new_state = optimiser.update(grads, opt_state, free_raw)
-        new_raw = optax.apply_updates(free_raw, updates)
-        # A non-finite gradient leaves parameters and optimiser state untouched.
-        keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
+
+        def update(operands):
+            raw, state, g = operands
+            updates, new_state = optimiser.update(
+                g, state, raw, value=value, grad=g, value_fn=value_fn
+            )
+            new_state = jax.tree_util.tree_map(
+                lambda new, old: new.astype(old.dtype), new_state, state
+            )
+            return like_raw(optax.apply_updates(raw, updates)), new_state
+
+        def hold(operands):
+            raw, state, _ = operands
+            return raw, jax.tree_util.tree_map(lambda x: x, state)
+
+        # A non-finite start runs no line search (its 20 trials would all be NaN)...
+        new_raw, new_state = jax.lax.cond(finite, update, hold, (free_raw, opt_state, grads))
+        # ... and a line search that ended on a non-finite point (optax's safe step takes
+        # its last trial when none decreased enough) is not taken either.
+        accepted = finite & jnp.isfinite(optax.tree.get(new_state, "value"))
+        keep = lambda new, old: jnp.where(accepted, new, old)  # noqa: E731
+        trials = jnp.where(finite, optax.tree.get(new_state, "num_linesearch_steps"), 0)
         new_raw = jax.tree_util.tree_map(keep, new_raw, free_raw)
         new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
+        evaluations = trials + fresh
+        # the terms' names and dtypes as the loss gives them (traced, not run)
+        shapes = jax.eval_shape(loss, free_raw, roads)[1]
+        terms = {k: jnp.full(v.shape, jnp.nan, v.dtype) for k, v in shapes.items()}
         return (
             new_raw,
             new_state,
-            {"cost": value, **terms, "grad_norm": grad_norm, "skipped": ~finite},
+            {
+                "cost": value,
+                **terms,
+                "grad_norm": grad_norm,
+                "skipped": ~accepted,
+                "evaluations": evaluations.astype(jnp.int32),
+            },
         )
 
-    if compiler_options:
-        return jax.jit(step, compiler_options=compiler_options)
-    return jax.jit(step)
+    return _jit_step(step, compiler_options)
+
+
+class Stepper(NamedTuple):
+    """What :func:`tune` runs: ``init(free_raw) -> state`` and ``step(free_raw, state, key,
+    index) -> (free_raw, state, info)`` (``index`` a Python int where there is a warm-up)."""
+
+    init: Callable
+    step: Callable
+
+
+def make_stepper(
+    loss: Callable,
+    spec: OptimiserSpec,
+    sample_roads: Callable,
+    *,
+    compiler_options: dict | str | None = None,
+) -> Stepper:
+    """The step of ``spec``'s optimiser: :func:`make_step` over :func:`make_optimiser`, or
+    :func:`make_lbfgs_step` for ``lbfgs``. With ``spec.warmup_steps`` = W the first W steps
+    are adam's (:func:`make_step`: fresh roads from ``fold_in(key, index)``, constant
+    ``learning_rate``, ``clip_norm``), the rest L-BFGS's on the fixed batch
+    ``fold_in(key, W)`` (roads no warm-up step saw), started afresh from where the warm-up
+    ended; the state holds both optimisers' (a tuple) and the step picks its phase by
+    ``index``: two compiled steps."""
+    optimiser = make_optimiser(spec)
+    options = {"compiler_options": compiler_options}
+    if spec.name != "lbfgs":
+        step = make_step(loss, optimiser, sample_roads, **options)
+        return Stepper(lambda raw: init_state(optimiser, raw), step)
+    warmup = spec.warmup_steps
+    lbfgs = make_lbfgs_step(loss, optimiser, sample_roads, roads_index=warmup, **options)
+    if not warmup:
+        return Stepper(lambda raw: init_state(optimiser, raw), lbfgs)
+    adam = make_optimiser(spec._replace(name="adam", schedule="constant", warmup_steps=0))
+    first = make_step(loss, adam, sample_roads, **options)
+
+    def init(raw):
+        # (L-BFGS's state is built at the seed: its first update keeps no curvature pair
+        # and its first evaluation is fresh, so where it starts from does not matter)
+        return (init_state(adam, raw), init_state(optimiser, raw))
+
+    def step(free_raw, state, key, index):
+        adam_state, lbfgs_state = state
+        if index < warmup:
+            free_raw, adam_state, info = first(free_raw, adam_state, key, index)
+        else:
+            free_raw, lbfgs_state, info = lbfgs(free_raw, lbfgs_state, key, index)
+        return free_raw, (adam_state, lbfgs_state), info
+
+    return Stepper(init, step)
 
 
 def _to_numpy(tree):
@@ -164,7 +353,8 @@ def _history_csv(history: list[dict]) -> str:
     writer = csv.DictWriter(buffer, fieldnames=HISTORY_FIELDS, lineterminator="\n")
     writer.writeheader()
     for row in history:
-        writer.writerow({k: row[k] for k in HISTORY_FIELDS})
+        # (a checkpoint from before the evaluations column has none)
+        writer.writerow({k: row.get(k, "") for k in HISTORY_FIELDS})
     return buffer.getvalue()
 
 
@@ -180,9 +370,10 @@ class _Progress:
         width = 24
         filled = int(width * done / max(self.total, 1))
         bar = "#" * filled + "." * (width - filled)
+        shown = f"{best:.4f}" if np.isfinite(best) else "  –   "  # (none yet: a warm-up)
         line = (
             f"{self.label:<16} [{bar}] {done:>4}/{self.total} cost {cost:.4f} "
-            f"best {best:.4f} {elapsed:6.1f}s"
+            f"best {shown} {elapsed:6.1f}s"
         )
         if self.tty:
             self.stream.write("\r" + line)
@@ -228,8 +419,8 @@ def tune(
     """
     free_raw, fixed = split(tunable.raw, tunable.free)
     finished = None
-    optimiser = make_optimiser(optimiser_spec)
-    opt_state = optimiser.init(free_raw)
+    stepper = make_stepper(loss, optimiser_spec, sample_roads, compiler_options=compiler_options)
+    opt_state = stepper.init(free_raw)
     history: list[dict] = []
     start = 0
     saved: dict = {}
@@ -242,7 +433,8 @@ def tune(
         finished = saved.get("stopped")
     else:
         finished = None
-    step_fn = make_step(loss, optimiser, sample_roads, compiler_options=compiler_options)
+    step_fn = stepper.step
+    warmup = optimiser_spec.warmup_steps if optimiser_spec.name == "lbfgs" else 0
     # The best smoothed cost that counted as an improvement (not the history's minimum:
     # on a slow decline they differ, and the plateau test must resume where it was).
     best = saved.get("best", min((h["smoothed_cost"] for h in history), default=np.inf))
@@ -282,13 +474,15 @@ def tune(
             new_raw, new_state, info = step_fn(free_raw, opt_state, key, index)
             info = {k: float(v) for k, v in info.items()}
             cost = info["cost"]
-            a = optimiser_spec.smoothing
+            a = optimiser_spec.plateau_smoothing
             new_smoothed = (
                 cost
                 if smoothed is None or not np.isfinite(smoothed)
                 else (a * smoothed + (1 - a) * cost if np.isfinite(cost) else smoothed)
             )
-            if new_smoothed < best * (1 - optimiser_spec.min_delta):
+            if index < warmup:  # the plateau test starts with L-BFGS's first cost
+                new_best, new_since = np.inf, 0
+            elif new_smoothed < best * (1 - optimiser_spec.min_delta):
                 new_best, new_since = new_smoothed, 0
             else:
                 new_best, new_since = best, since_best + 1
@@ -309,6 +503,11 @@ def tune(
             progress.update(index, cost, best)
             if (index + 1) % checkpoint_every == 0:
                 save()
+            if info["skipped"] and optimiser_spec.name == "lbfgs" and index >= warmup:
+                # one fixed batch: the next step would skip again (make_lbfgs_step)
+                stopped = "non_finite"
+                save(stopped)
+                break
             if since_best >= optimiser_spec.patience:
                 stopped = "plateau"
                 save(stopped)

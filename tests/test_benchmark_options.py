@@ -77,6 +77,7 @@ ACCEPTED = [
         "--train-batch",
         "8",
     ),
+    ("derivative_free.py", "--quick", "--lbfgs", "--lbfgs-warmup", "10", "--no-cma"),
     ("gradient.py", "--quick", "--flag", "--cpu-threads", "1"),
     ("peers.py", "--quick", "--flag"),
     ("tuning.py", "--quick", "--flag"),
@@ -117,6 +118,13 @@ def test_a_bad_train_batch_is_refused_by_name():
     out = _run("derivative_free.py", "--train-batch", "0")
     assert out.returncode == 1, out.stderr[-2000:]
     assert "--train-batch: got '0'; give a whole number >= 1" in out.stderr
+    assert "blocked by the test" not in out.stderr  # refused before any import
+
+
+def test_an_lbfgs_warm_up_without_lbfgs_is_refused_by_name():
+    out = _run("derivative_free.py", "--lbfgs-warmup", "10")
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert "--lbfgs-warmup 10: only with --lbfgs" in out.stderr
     assert "blocked by the test" not in out.stderr  # refused before any import
 
 
@@ -248,14 +256,16 @@ def test_the_batch_reader_pairs_runs_across_batches_and_refuses_what_does_not_co
     assert out.returncode == 0, out.stderr[-2000:]
     rows = [line for line in out.stdout.splitlines() if line.startswith("| 16 | 2.4542")]
     assert len(rows) == 2  # the 16-road gradient runs against CMA-ES at 8 and 16 roads
-    assert rows[1].startswith("| 16 | 2.4542 (2.4536–2.4546) | 2400 (1776–2400) | 16 | 5.2")
+    assert rows[1].startswith(
+        "| 16 | 2.4542 (2.4536–2.4546) | 2400 (1776–2400) | 2400 (1856–2400) | 16 | 5.2"
+    )
     # the matrix: CMA-ES at 8 roads against the 16-road gradient runs, then at 16
     assert "| 16 | 5.2 (3.4–5.6) | 5.2 (4.3–6.5), 49 of 50 |" in out.stdout, out.stdout
     # a folder without the file, and runs whose seed FLC scores differ, are refused
     out = _run("derivative_free_batches.py", str(tmp_path))
     assert out.returncode == 1 and "no derivative_free.json there" in out.stderr, out.stderr
     same = batches.load(str(run31))
-    with pytest.raises(SystemExit, match="two runs at the same batch"):
+    with pytest.raises(SystemExit, match="two runs of one gradient tuner"):
         batches.cross([batches.load(str(run31)), same])
     other = dict(same, train_batch=8, seed_heldout_cost=same["seed_heldout_cost"] + 0.01)
     with pytest.raises(SystemExit, match="score the seed FLC differently"):
@@ -263,6 +273,24 @@ def test_the_batch_reader_pairs_runs_across_batches_and_refuses_what_does_not_co
     other = dict(same, train_batch=8, options=dict(same["options"], score_every=5))
     with pytest.raises(SystemExit, match="differ in score_every"):
         batches.cross([batches.load(str(run31)), other])
+
+
+def test_the_batch_reader_reads_a_gradient_only_run_against_another_runs_cma_es(batches):
+    """A ``--no-cma`` run (here run 31's gradient streams relabelled lbfgs, its seeds
+    dropped) is a gradient tuner row of its own, read against the runs that have CMA-ES
+    seeds, with the same figures as the run it came from; runs that leave CMA-ES with no
+    seeds, or twice at one batch, are refused."""
+    run31 = batches.load(str(BENCHMARKS / "results" / "run31"))
+    only = dict(run31, seeds=[], gradient_optimiser="lbfgs")
+    rows = batches.cross([run31, only])
+    assert [(r["gradient_batch"], r["cma_batch"]) for r in rows] == [("16", 16), ("16 (lbfgs)", 16)]
+    for key in ("ratio", "ratio_99", "ratio_settled", "reached", "better"):
+        assert rows[0][key] == rows[1][key], key
+    assert [b["cma_batch"] for b in batches.budgets([run31, only])] == [16]
+    with pytest.raises(SystemExit, match="no run has CMA-ES seeds"):
+        batches.cross([only])
+    with pytest.raises(SystemExit, match="two CMA-ES runs at the same batch"):
+        batches.cross([run31, dict(run31, gradient_optimiser="lbfgs")])
 
 
 def test_the_batch_reader_reads_at_10x_only_seeds_whose_budget_got_there(batches):

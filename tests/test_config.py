@@ -98,6 +98,9 @@ BAD = [
     (("tuning", "tune", 0, "controller"), "flcc", "tuning.tune[0].controller", "'flc'"),
     (("tuning", "tune", 0, "free"), ["centers"], "tuning.tune[0].free[0]", "centres"),
     (("tuning", "optimiser", "name"), "adammm", "tuning.optimiser.name", "'adam'"),
+    # (the shipped config's schedule is cosine)
+    (("tuning", "optimiser", "name"), "lbfgs", "tuning.optimiser.schedule", "constant"),
+    (("tuning", "optimiser", "warmup_steps"), 5, "tuning.optimiser.warmup_steps", "allowed: 0"),
     (("tuning", "optimiser", "learning_rate"), -0.1, "tuning.optimiser.learning_rate", "> 0"),
     (("tuning", "optimiser", "steps"), 0, "tuning.optimiser.steps", ">= 1"),
     (("tuning", "checkpoint_every"), 0, "tuning.checkpoint_every", ">= 1"),
@@ -133,6 +136,16 @@ def test_bad_value_names_key_value_and_allowed(path, value, key, allowed):
     assert message.startswith(key + ":")
     assert allowed in message
     assert "\n" not in message
+
+
+def test_an_lbfgs_warm_up_must_leave_lbfgs_steps():
+    cfg = _with(("tuning", "optimiser"), {"name": "lbfgs", "steps": 20, "warmup_steps": 20})
+    with pytest.raises(ConfigError) as info:
+        load_config(cfg)
+    assert info.value.path == "tuning.optimiser.warmup_steps"
+    assert "must be < tuning.optimiser.steps (20)" in str(info.value)
+    cfg["tuning"]["optimiser"]["warmup_steps"] = 10
+    assert load_config(cfg)["tuning"]["optimiser"]["warmup_steps"] == 10
 
 
 def _main(command: str):

@@ -106,6 +106,8 @@ def _shortened(path: Path) -> dict:
     tuning = data["tuning"]
     tuning["train_roads"] = {**tuning["train_roads"], "duration": 0.6, "batch": 2}
     tuning["optimiser"] = {**tuning["optimiser"], "steps": 2}
+    if tuning["optimiser"].get("warmup_steps"):  # one step of each phase
+        tuning["optimiser"]["warmup_steps"] = 1
     tuning["cost"] = {**tuning.get("cost", {}), "skip": 0.1}
     tuning["checkpoint_every"] = 1
     if "vehicle_distribution" in tuning:
@@ -115,8 +117,11 @@ def _shortened(path: Path) -> dict:
     return data
 
 
-@pytest.mark.parametrize("name", ["full_car", "preview", "robust"])
+@pytest.mark.parametrize("name", ["full_car", "preview", "robust", "front_axle_lbfgs"])
 def test_new_configs_tune_end_to_end_shortened(name, tmp_path):
+    """In this process x64 is on and front_axle_lbfgs.yaml is float32: its adam warm-up
+    step, on the batched core, is where float64 seed values once met float32 roads (tune
+    now builds the seed in the simulation's dtype)."""
     from suspjax.tune import run
 
     cfg = load_config(_shortened(ROOT / "configs" / f"{name}.yaml"))

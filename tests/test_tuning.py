@@ -25,9 +25,10 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
-from suspjax import front_axle, quarter_car, simulate_batch
+from suspjax import front_axle, quarter_car, simulate_batch, threefry
 from suspjax import roads as road_lib
 from suspjax.controllers import (
     FuzzyParams,
@@ -54,7 +55,16 @@ from suspjax.parameterise import (
     passive_tunable,
     skyhook_tunable,
 )
-from suspjax.tuning import OptimiserSpec, make_loss, make_optimiser, make_step, tune
+from suspjax.tuning import (
+    OptimiserSpec,
+    init_state,
+    make_lbfgs_step,
+    make_loss,
+    make_optimiser,
+    make_step,
+    make_stepper,
+    tune,
+)
 
 DT = 1e-3
 FD_STEP = 1e-5
@@ -598,8 +608,11 @@ def _run(setup, out_dir, **kw):
 def _same_result(a, b):
     assert a.stopped == b.stopped
     assert [h["step"] for h in a.history] == [h["step"] for h in b.history]
-    for field in ("cost", "grad_norm", "smoothed_cost", "skipped", *TERMS):
-        assert [h[field] for h in a.history] == [h[field] for h in b.history], field
+    for field in ("cost", "grad_norm", "smoothed_cost", "skipped", "evaluations", *TERMS):
+        # (NaN equals NaN here: lbfgs rows have no terms)
+        np.testing.assert_array_equal(
+            [h[field] for h in a.history], [h[field] for h in b.history], err_msg=field
+        )
     for x, y in zip(leaves(a.raw), leaves(b.raw), strict=True):
         assert np.array_equal(np.asarray(x), np.asarray(y))
     for x, y in zip(leaves(a.params), leaves(b.params), strict=True):
@@ -627,6 +640,22 @@ def test_resume_reproduces_uninterrupted_run(resume_setup, tmp_path):
     again = _run(resume_setup, tmp_path / "split", resume=True, loss=must_not_run)
     assert time.perf_counter() - start < 5.0
     _same_result(whole, again)
+
+
+def test_lbfgs_resume_reproduces_uninterrupted_run(resume_setup, tmp_path):
+    """The same for ``lbfgs``: its line-search state (the stored value and gradient, the
+    curvature pairs) survives the checkpoint, its fixed batch is the same on resume, and a
+    warm-up's two optimiser states survive too, either side of the switch."""
+    vehicle, tunable, loss, sample_roads, _ = resume_setup
+    for warmup in (0, 2):  # with a warm-up, killed before, at and after the switch
+        spec = OptimiserSpec(name="lbfgs", steps=6, patience=100, warmup_steps=warmup)
+        setup = (vehicle, tunable, loss, sample_roads, spec)
+        whole = _run(setup, tmp_path / f"whole{warmup}")
+        assert whole.stopped == "steps" and len(whole.history) == 6
+        for stop in (1, 2, 3) if warmup else (3,):
+            out = tmp_path / f"split{warmup}_{stop}"
+            assert _run(setup, out, stop_after=stop).stopped == "stop_after"
+            _same_result(whole, _run(setup, out, resume=True))
 
 
 def test_resume_keeps_the_plateau_bookkeeping(tmp_path):
@@ -662,6 +691,210 @@ def test_resume_keeps_the_plateau_bookkeeping(tmp_path):
         out = tmp_path / f"split{stop}"
         run(out, stop_after=stop)
         _same_result(whole, run(out, resume=True))
+
+
+# ----------------------------------------------------------------------------- loop: L-BFGS
+
+
+@pytest.mark.parametrize("warmup", [0, 3])
+def test_lbfgs_minimises_one_fixed_batch_as_scipy_does(quarter, warmup):
+    """``lbfgs`` minimises the cost on one fixed batch, ``fold_in(key, warmup_steps)``'s
+    roads: its minimum is scipy's L-BFGS-B minimum of that batch's cost (an independent line
+    search and two-loop recursion), and not the minimum of another batch (so a tuner that
+    resampled its roads, or took another batch, would fail here). The line search never lets
+    the cost rise by more than its approximate-Wolfe tolerance (optax's ``approx_dec_rtol``,
+    1e-6 of the cost: at the minimum the steps differ in the last bits). With a warm-up, the
+    first steps are those of adam alone (constant learning rate, the same clip), bit for
+    bit, and the plateau test waits for L-BFGS."""
+    from scipy.optimize import minimize
+
+    model = quarter_car()
+    tunable = passive_tunable(FAMILY_GROUPS["passive"])
+    tunable = tunable._replace(raw=_f64(tunable.raw))
+    loss = make_loss(model, passive(), tunable, quarter.vehicle, DT, quarter.cost)
+
+    def sample_roads(key):
+        return _iso(model, key, 1.0, 2)
+
+    key = jax.random.PRNGKey(3)
+    spec = OptimiserSpec(  # (patience 2 < the warm-up: the plateau test must wait)
+        name="lbfgs", learning_rate=0.05, steps=40, patience=2, min_delta=0.0, warmup_steps=warmup
+    )
+    result = tune(tunable, loss, sample_roads, spec, key=key, vehicle=quarter.vehicle)
+    assert result.stopped == "plateau" and not any(h["skipped"] for h in result.history)
+    assert len(result.history) > warmup + 4
+    costs = [h["cost"] for h in result.history][warmup:]
+    assert all(b <= a * (1 + 1e-6) for a, b in zip(costs, costs[1:], strict=False)), costs
+    assert costs[-1] < costs[0] * (0.99 if warmup == 0 else 1.0)  # (adam did some of it)
+    # the plateau test waits for L-BFGS: no count during the warm-up
+    assert [h["since_best"] for h in result.history[: warmup + 1]] == [0] * (warmup + 1)
+    # the line search keeps no terms; the warm-up's adam steps do
+    assert all(np.isnan(result.history[warmup][t]) for t in TERMS)
+    if warmup:
+        adam = OptimiserSpec(learning_rate=0.05, steps=warmup, patience=100)
+        alone = tune(tunable, loss, sample_roads, adam, key=key, vehicle=quarter.vehicle)
+        for a, b in zip(alone.history, result.history[:warmup], strict=True):
+            assert [a[k] for k in ("cost", "grad_norm", *TERMS)] == [
+                b[k] for k in ("cost", "grad_norm", *TERMS)
+            ]
+
+    names = sorted(tunable.free)
+
+    def scipy_minimum(index):
+        roads = sample_roads(threefry.fold_in(key, index))
+        vg = jax.jit(jax.value_and_grad(lambda x: loss(dict(zip(names, x, strict=True)), roads)[0]))
+        res = minimize(
+            lambda x: tuple(np.asarray(v, np.float64) for v in vg(jnp.asarray(x))),
+            np.zeros(len(names)),
+            jac=True,
+            method="L-BFGS-B",
+            options={"gtol": 1e-12, "ftol": 1e-15, "maxiter": 200},
+        )
+        return res.x, res.fun
+
+    tuned = np.asarray([float(result.raw[n]) for n in names])
+    x_fixed, f_fixed = scipy_minimum(warmup)
+    x_other, _ = scipy_minimum(warmup + 1)
+    np.testing.assert_allclose(tuned, x_fixed, rtol=0, atol=1e-4)
+    assert np.max(np.abs(x_other - x_fixed)) > 1e-2  # another batch's minimum is elsewhere
+    fixed_roads = sample_roads(threefry.fold_in(key, warmup))
+    final = float(loss({n: result.raw[n] for n in names}, fixed_roads)[0])
+    assert final == pytest.approx(f_fixed, rel=1e-9)
+
+
+def test_lbfgs_counts_every_evaluation_and_finds_the_rosenbrock_minimum():
+    """``info["evaluations"]`` adds up to the closed-loop evaluations the step really ran
+    (counted by a host callback inside the loss), and L-BFGS reaches Rosenbrock's minimum
+    (1, 1), a closed form, from (-1.2, 1)."""
+    calls = [0]
+
+    def count():
+        calls[0] += 1
+
+    def loss(free, roads):
+        x, y = free["x"][0], free["x"][1]
+        jax.debug.callback(count)
+        value = (1.0 - x) ** 2 + 100.0 * (y - x**2) ** 2
+        return value, {t: value for t in TERMS}
+
+    tunable = Tunable({"x": jnp.asarray([-1.2, 1.0])}, ("x",), lambda r, v: (v, r), ("x",))
+    spec = OptimiserSpec(name="lbfgs", steps=200, patience=3, min_delta=0.0)
+    result = tune(
+        tunable, loss, lambda key: jnp.zeros(()), spec, key=jax.random.PRNGKey(0), vehicle=None
+    )
+    np.testing.assert_allclose(np.asarray(result.raw["x"]), [1.0, 1.0], atol=1e-6)
+    evaluations = [h["evaluations"] for h in result.history]
+    assert sum(evaluations) == calls[0]
+    assert evaluations[0] >= 2 and min(evaluations) >= 1  # the fresh start, then the trials
+    assert len(result.history) < 100  # quasi-Newton: tens of steps, not thousands
+
+
+def test_lbfgs_step_skips_a_non_finite_loss_and_tune_stops():
+    """A NaN cost at the step's start: no line search runs (one evaluation, the fresh
+    start's, counted by a host callback), parameters and state stay, and ``tune`` stops
+    (``non_finite``): on its one fixed batch every later step would skip again."""
+    calls = [0]
+
+    def count():
+        calls[0] += 1
+
+    def loss(free, roads):
+        jax.debug.callback(count)
+        value = jnp.sum(free["x"] ** 2) * jnp.nan
+        return value, {t: value for t in TERMS}
+
+    raw = {"x": jnp.asarray([1.0, -2.0])}
+    optimiser = make_optimiser(OptimiserSpec(name="lbfgs"))
+    step = make_lbfgs_step(loss, optimiser, lambda key: jnp.zeros(()))
+    state = init_state(optimiser, raw)
+    new_raw, new_state, info = step(raw, state, jax.random.PRNGKey(0), 0)
+    jax.effects_barrier()
+    assert bool(info["skipped"]) and int(info["evaluations"]) == 1 == calls[0]
+    for a, b in zip(leaves((new_raw, new_state)), leaves((raw, state)), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    tunable = Tunable(raw, ("x",), lambda r, v: (v, r), ("x",))
+    for warmup in (0, 2):  # the warm-up's adam steps skip and go on; L-BFGS's first stops
+        spec = OptimiserSpec(name="lbfgs", steps=20, patience=100, warmup_steps=warmup)
+        result = tune(
+            tunable, loss, lambda key: jnp.zeros(()), spec, key=jax.random.PRNGKey(0), vehicle=None
+        )
+        assert result.stopped == "non_finite" and len(result.history) == warmup + 1
+        np.testing.assert_array_equal(np.asarray(result.raw["x"]), np.asarray(raw["x"]))
+
+
+def test_lbfgs_never_takes_a_non_finite_point():
+    """A cost finite only at the start: every trial of the line search is NaN. optax's
+    line search then stays where it was (its 20 trials counted); whatever it ends on, the
+    step's parameters and stored cost stay finite, and ``tune`` ends on the plateau."""
+
+    def loss(free, roads):
+        x = free["x"]
+        value = jnp.where(jnp.all(x == 0.0), jnp.sum((x - 3.0) ** 2), jnp.nan)
+        return value, {t: value for t in TERMS}
+
+    raw = {"x": jnp.zeros(2)}
+    optimiser = make_optimiser(OptimiserSpec(name="lbfgs"))
+    step = make_lbfgs_step(loss, optimiser, lambda key: jnp.zeros(()))
+    new_raw, new_state, info = step(raw, init_state(optimiser, raw), jax.random.PRNGKey(0), 0)
+    assert np.all(np.isfinite(np.asarray(new_raw["x"])))
+    assert np.isfinite(float(optax.tree.get(new_state, "value")))
+    assert int(info["evaluations"]) == 21  # the fresh start and 20 NaN trials
+    tunable = Tunable(raw, ("x",), lambda r, v: (v, r), ("x",))
+    spec = OptimiserSpec(name="lbfgs", steps=20, patience=3)
+    result = tune(
+        tunable, loss, lambda key: jnp.zeros(()), spec, key=jax.random.PRNGKey(0), vehicle=None
+    )
+    assert result.stopped == "plateau"
+    assert np.all(np.isfinite(np.asarray(result.raw["x"])))
+
+
+def test_lbfgs_state_keeps_its_types_so_the_step_compiles_once():
+    """``optax.lbfgs``'s own init holds weak-typed scalars that its update does not return;
+    :func:`init_state` makes them strong, so the step's output state has its input's
+    abstract values (else ``tune`` would compile the step twice). Float32 parameters stay
+    float32 (and the loss sees float32) where x64 is on and optax's line search is float64."""
+
+    def loss(free, roads):
+        value = jnp.sum((free["x"] - 1.0) ** 2)
+        return value, {t: value for t in TERMS}
+
+    # float32 parameters where x64 is on (as here): optax's line search works in float64
+    raw = {"x": jnp.asarray([0.0, 3.0], jnp.float32)}
+    optimiser = make_optimiser(OptimiserSpec(name="lbfgs"))
+    assert any(getattr(x, "weak_type", False) for x in leaves(optimiser.init(raw)))
+    state = init_state(optimiser, raw)
+    step = make_lbfgs_step(loss, optimiser, lambda key: jnp.zeros(()))
+    new_raw, new_state, _ = step(raw, state, jax.random.PRNGKey(0), 0)
+    assert new_raw["x"].dtype == jnp.float32
+    assert float(loss(new_raw, None)[0]) < float(loss(raw, None)[0])
+
+    def avals(tree):
+        return [jax.typeof(x) for x in leaves(tree)]
+
+    assert avals(new_state) == avals(state)
+    assert [a.weak_type for a in avals(state)] == [False] * len(avals(state))
+    for index in (1, 2):
+        new_raw, new_state, _ = step(new_raw, new_state, jax.random.PRNGKey(0), index)
+    assert step._cache_size() == 1  # one compile for three steps
+    # the warm-up's stepper: both optimisers' states keep their types across its switch
+    stepper = make_stepper(
+        loss, OptimiserSpec(name="lbfgs", warmup_steps=1), lambda key: jnp.zeros(())
+    )
+    state = stepper.init(raw)
+    new_raw, new_state, _ = stepper.step(raw, state, jax.random.PRNGKey(0), 0)
+    new_raw, new_state, _ = stepper.step(new_raw, new_state, jax.random.PRNGKey(0), 1)
+    assert avals(new_state) == avals(state) and avals(new_raw) == avals(raw)
+
+
+def test_lbfgs_refuses_a_schedule():
+    with pytest.raises(ValueError, match="schedule 'cosine': lbfgs takes none.*'constant'"):
+        make_optimiser(OptimiserSpec(name="lbfgs", schedule="cosine"))
+    with pytest.raises(ValueError, match="optimiser 'bfgs' is not one of adam, .*lbfgs"):
+        make_optimiser(OptimiserSpec(name="bfgs"))
+    with pytest.raises(ValueError, match="warmup_steps=5: only lbfgs has a warm-up"):
+        make_optimiser(OptimiserSpec(warmup_steps=5))
+    assert OptimiserSpec(name="lbfgs").plateau_smoothing == 0.0
+    assert OptimiserSpec().plateau_smoothing == 0.9
 
 
 # ----------------------------------------------------------------------------- loop: plateau
