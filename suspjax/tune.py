@@ -61,6 +61,49 @@ def _history_csv(histories: dict) -> str:
     return buffer.getvalue()
 
 
+#: The config sections a checkpoint depends on: a resume must not change them (the
+#: scenarios are only evaluated, after tuning, and may change).
+RESUME_SECTIONS = ("model", "simulation", "controllers", "tuning")
+
+
+def _first_difference(old, new, path: str):
+    """The dotted path of the first place where two JSON trees differ, and both values."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in list(old) + [k for k in new if k not in old]:
+            if old.get(key) != new.get(key):
+                return _first_difference(old.get(key), new.get(key), f"{path}.{key}")
+    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
+        for i, (a, b) in enumerate(zip(old, new, strict=True)):
+            if a != b:
+                return _first_difference(a, b, f"{path}[{i}]")
+    return path, old, new
+
+
+def _check_resumable(cfg: dict, out: Path) -> None:
+    """Refuse ``--resume`` with a config whose model, simulation, controllers or tuning
+    differ from the run that wrote ``out``'s checkpoints (its ``config.json``): the
+    checkpoints would continue another optimisation, or fail to load."""
+    import json
+
+    from suspjax.config import ConfigError
+    from suspjax.io import _jsonable
+
+    saved = out / "config.json"
+    if not saved.exists():
+        return
+    old = json.loads(saved.read_text())
+    new = json.loads(json.dumps(_jsonable(cfg)))
+    for section in RESUME_SECTIONS:
+        if old.get(section) != new.get(section):
+            path, was, now = _first_difference(old.get(section), new.get(section), section)
+            raise ConfigError(
+                path,
+                now,
+                f"--resume needs the checkpointed run's value, {was!r} ({saved}); "
+                "use it, or run without --resume (or with another --out)",
+            )
+
+
 def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = None) -> int:
     """The whole tune-evaluate-report job (see the module docstring); returns an exit code."""
     import jax
@@ -75,6 +118,8 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     from suspjax.tuning import tune
 
     started = time.perf_counter()
+    if resume:
+        _check_resumable(cfg, out)
     model, vehicle, scenarios, controllers = build_all(cfg)
     # What the run is, first: a run stopped at any point has recorded how to repeat it.
     write_json(out / "config.json", cfg)

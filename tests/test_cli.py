@@ -602,3 +602,33 @@ def test_too_large_time_step_is_refused_up_front(runs):
     assert limit == pytest.approx(RK4_STABILITY_LIMIT / fastest, rel=1e-2)
     assert limit < TOO_LARGE_DT
     assert not (job.out / "metrics.json").exists()
+
+
+def test_resume_with_a_changed_config_is_refused_by_name(tmp_path, capsys):
+    """``--resume`` continues the checkpoints of the run that wrote ``--out``: a config whose
+    model, simulation, controllers or tuning differ is refused before anything is built, with
+    the first key that differs, its value and the checkpointed one; the scenarios (only
+    evaluated) may change."""
+    from suspjax.config import ConfigError, load_config
+    from suspjax.io import write_json
+    from suspjax.tune import _check_resumable, main
+
+    cfg = load_config(BASE)
+    out = tmp_path / "out"
+    out.mkdir()
+    _check_resumable(cfg, out)  # no config.json yet: a first run, nothing to compare
+    write_json(out / "config.json", cfg)
+    _check_resumable(cfg, out)  # the same config
+    _check_resumable({**cfg, "scenarios": cfg["scenarios"][:1]}, out)
+    changed = json.loads(json.dumps(BASE))
+    changed["tuning"]["optimiser"] = {"name": "lbfgs", "steps": STEPS}
+    with pytest.raises(ConfigError) as info:
+        _check_resumable(load_config(changed), out)
+    assert info.value.path == "tuning.optimiser.name" and info.value.value == "lbfgs"
+    assert "the checkpointed run's value, 'adam'" in str(info.value)
+    # the command line: exit 2, one line naming the key
+    config = _write(tmp_path / "changed.yaml", changed)
+    assert main([str(config), "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("config error: tuning.optimiser.name: got 'lbfgs';"), err
+    assert len(err.splitlines()) == 1
