@@ -43,7 +43,7 @@ is found only to within 5 × 240 simulations, and a mean's held-out cost that di
 target between two scores is not seen.
 
 ``--lbfgs``: the gradient tuner is ``optimiser: lbfgs`` instead of the config's adam
-(:func:`lbfgs_spec`: at most 60 steps, plateau patience 10, the config's min_delta), which
+(tuning.py's ``lbfgs_spec``: at most 60 steps, plateau patience 10, the config's min_delta), which
 minimises the cost on one fixed batch of training roads (suspjax.tuning's
 ``make_lbfgs_step``) and runs one closed-loop simulation of the batch per line-search
 trial: its count is the sum of its steps' ``evaluations`` × the batch, not its steps × the
@@ -127,7 +127,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from _common import first_reaching, heldout_by, machine, table, write_json  # noqa: E402
 from jax.flatten_util import ravel_pytree  # noqa: E402
-from tuning import heldout_total, setup_config, tuning_loss  # noqa: E402
+from tuning import heldout_total, lbfgs_spec, setup_config, tuning_loss  # noqa: E402
 
 from suspjax import fast  # noqa: E402
 from suspjax.parameterise import split  # noqa: E402
@@ -135,25 +135,24 @@ from suspjax.tune_setup import road_sampler  # noqa: E402
 from suspjax.tuning import OptimiserSpec, make_stepper, tune  # noqa: E402
 
 
-def lbfgs_spec(config_spec: OptimiserSpec, warmup: int = 0) -> OptimiserSpec:
-    """``--lbfgs``'s gradient tuner: L-BFGS, at most 60 steps after ``warmup`` adam steps
-    (the config's learning rate and clip), patience 10 (its cost on one fixed batch is
-    exact: no smoothing), the config's min_delta."""
-    return OptimiserSpec(
-        name="lbfgs",
-        learning_rate=config_spec.learning_rate,
-        clip_norm=config_spec.clip_norm,
-        steps=60 + warmup,
-        patience=10,
-        min_delta=config_spec.min_delta,
-        warmup_steps=warmup,
-    )
-
-
 def optimiser_label(spec: OptimiserSpec) -> str:
     """The gradient tuner's name in the JSON (and the batch reader's tables)."""
     warmup = f", warm-up {spec.warmup_steps}" if spec.warmup_steps else ""
     return spec.name + warmup
+
+
+def run_options(s, cma: bool) -> dict:
+    """The run's options as its JSON records them (``cma``: False for ``--no-cma``)."""
+    return {
+        **OPTS,
+        "seeds": SEEDS if cma else [],
+        "score_every": SCORE_EVERY,
+        "tuner_streams": TUNER_STREAMS,
+        "train_batch": s["batch"],
+        "cma_budget": CMA_BUDGET,
+        "gradient_optimiser": optimiser_label(s["opt"]),
+        "cma": cma,
+    }
 
 
 def heldout_scorer(s):
@@ -409,16 +408,7 @@ def main():
     reached = [r for r in rows if r["reached"]]
     payload = {
         "machine": machine(),
-        "options": {
-            **OPTS,
-            "seeds": SEEDS,
-            "score_every": SCORE_EVERY,
-            "tuner_streams": TUNER_STREAMS,
-            "train_batch": s["batch"],
-            "cma_budget": CMA_BUDGET,
-            "gradient_optimiser": optimiser_label(s["opt"]),
-            "cma": True,
-        },
+        "options": run_options(s, cma=True),
         "optimiser": f"CMA-ES (cma {cma.__version__})",
         "popsize": rows[0]["popsize"],
         "dimension": rows[0]["dimension"],
@@ -524,14 +514,7 @@ def gradient_only(s, seed_cost: float, grads: list[dict]) -> None:
     derivative_free_batches.py to read against another run's CMA-ES seeds)."""
     payload = {
         "machine": machine(),
-        "options": {
-            **OPTS,
-            "score_every": SCORE_EVERY,
-            "tuner_streams": TUNER_STREAMS,
-            "train_batch": s["batch"],
-            "gradient_optimiser": optimiser_label(s["opt"]),
-            "cma": False,
-        },
+        "options": run_options(s, cma=False),
         "seed_heldout_cost": seed_cost,
         "target_heldout_cost": grads[0]["heldout_cost"],
         "gradient": grads[0],
@@ -545,10 +528,7 @@ def gradient_only(s, seed_cost: float, grads: list[dict]) -> None:
     write_json("derivative_free", payload)
     print(
         table(
-            [
-                {**g, "heldout_cost": f"{g['heldout_cost']:.4f}", "last5": g["heldout_last5"]}
-                for g in grads
-            ],
+            [{**g, "heldout_cost": f"{g['heldout_cost']:.4f}"} for g in grads],
             [
                 ("stream", "road stream"),
                 ("steps", "steps"),

@@ -112,6 +112,22 @@ def heldout_cost(s, params):
     return float(heldout_total(s, params))
 
 
+def lbfgs_spec(config_spec: OptimiserSpec, warmup: int = 0) -> OptimiserSpec:
+    """The L-BFGS tuner the benchmarks run (tuning.py's rows, derivative_free.py --lbfgs):
+    at most 60 L-BFGS steps after ``warmup`` adam steps (the config's learning rate and
+    clip), patience 10 (its cost on one fixed batch is exact: no smoothing), the config's
+    min_delta."""
+    return OptimiserSpec(
+        name="lbfgs",
+        learning_rate=config_spec.learning_rate,
+        clip_norm=config_spec.clip_norm,
+        steps=60 + warmup,
+        patience=10,
+        min_delta=config_spec.min_delta,
+        warmup_steps=warmup,
+    )
+
+
 def run_variant(s, label, roads_kind, loss_kind, max_steps=None, opt=None, batch=None):
     dt, train, setup = s["dt"], s["train"], s["setup"]
     batch = batch or train["batch"]
@@ -138,7 +154,7 @@ def run_variant(s, label, roads_kind, loss_kind, max_steps=None, opt=None, batch
     history = result.history
     first = history[0]["wall_time"]  # includes the compile of the step
     per_step = (history[-1]["wall_time"] - first) / max(len(history) - 1, 1)
-    warmup = opt.warmup_steps if opt.name == "lbfgs" else 0
+    warmup = opt.warmup_steps
     extra = {}
     if warmup and len(history) > warmup:  # the step that compiled L-BFGS's
         extra["first_lbfgs_step_s"] = (
@@ -185,15 +201,7 @@ def main():
     )
     rows.append(partial)
     print({k: v for k, v in rows[-1].items() if k != "raw"}, flush=True)
-    lbfgs = OptimiserSpec(
-        name="lbfgs",
-        learning_rate=s["opt"].learning_rate,
-        clip_norm=s["opt"].clip_norm,
-        steps=70,
-        patience=10,
-        min_delta=s["opt"].min_delta,
-        warmup_steps=10,
-    )
+    lbfgs = lbfgs_spec(s["opt"], warmup=10)
     for batch in (4, 16):
         rows.append(
             run_variant(

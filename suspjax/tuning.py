@@ -9,9 +9,10 @@ reported in the history. Checkpoints and ``history.csv`` are written atomically.
 
 ``lbfgs`` (:func:`make_lbfgs_step`) is the exception to the fresh roads: L-BFGS builds its
 curvature estimate from gradient differences and its zoom line search compares costs, both
-of which assume one objective, so it minimises the cost on one fixed batch (step 0's roads,
-``fold_in(key, 0)``: a sample-average approximation) and each step costs one
-value-and-gradient evaluation per line-search trial (the ``evaluations`` column).
+of which assume one objective, so it minimises the cost on one fixed batch
+(``fold_in(key, warmup_steps)``: a sample-average approximation, after any adam warm-up
+steps, :func:`make_stepper`) and each step costs one value-and-gradient evaluation per
+line-search trial (the ``evaluations`` column).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 import optax
 
 from suspjax import threefry
-from suspjax.cost import CostSpec, batch_cost
+from suspjax.cost import TERMS, CostSpec, batch_cost
 from suspjax.io import write_atomic
 from suspjax.parameterise import Tunable, split
 from suspjax.rollout import simulate_batch
@@ -127,19 +128,6 @@ def _jit_step(step: Callable, compiler_options: dict | str | None) -> Callable:
     return jax.jit(step)
 
 
-def _guarded(value, grads, free_raw, opt_state, update):
-    """Apply ``update(grads) -> (new_raw, new_state)`` only where the cost and gradient are
-    finite: a non-finite one leaves parameters and optimiser state untouched."""
-    grad_norm = optax.tree_utils.tree_norm(grads)
-    finite = jnp.isfinite(grad_norm) & jnp.isfinite(value)
-    grads = jax.tree_util.tree_map(lambda g: jnp.where(finite, g, 0.0), grads)
-    new_raw, new_state = update(grads)
-    keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
-    new_raw = jax.tree_util.tree_map(keep, new_raw, free_raw)
-    new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
-    return new_raw, new_state, grad_norm, finite
-
-
 def init_state(optimiser: optax.GradientTransformation, free_raw) -> Any:
     """``optimiser.init(free_raw)`` with every leaf strongly typed: ``optax.lbfgs``'s holds
     weak-typed scalars, the step's outputs do not, and a step fed both would compile twice."""
@@ -200,12 +188,15 @@ def make_step(
     def step(free_raw, opt_state, key, index):
         roads = sample_roads(threefry.fold_in(key, index))
         (value, terms), grads = jax.value_and_grad(loss, has_aux=True)(free_raw, roads)
-
-        def update(g):
-            updates, new_state = optimiser.update(g, opt_state, free_raw)
-            return optax.apply_updates(free_raw, updates), new_state
-
-        new_raw, new_state, grad_norm, finite = _guarded(value, grads, free_raw, opt_state, update)
+        grad_norm = optax.tree_utils.tree_norm(grads)
+        finite = jnp.isfinite(grad_norm) & jnp.isfinite(value)
+        grads = jax.tree_util.tree_map(lambda g: jnp.where(finite, g, 0.0), grads)
+        updates, new_state = optimiser.update(grads, opt_state, free_raw)
+        new_raw = optax.apply_updates(free_raw, updates)
+        # A non-finite gradient leaves parameters and optimiser state untouched.
+        keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
+        new_raw = jax.tree_util.tree_map(keep, new_raw, free_raw)
+        new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
         info = {"cost": value, **terms, "grad_norm": grad_norm, "skipped": ~finite}
         return new_raw, new_state, {**info, "evaluations": jnp.ones((), jnp.int32)}
 
@@ -263,8 +254,7 @@ def make_lbfgs_step(
             return like_raw(optax.apply_updates(raw, updates)), new_state
 
         def hold(operands):
-            raw, state, _ = operands
-            return raw, jax.tree_util.tree_map(lambda x: x, state)
+            return operands[:2]
 
         # A non-finite start runs no line search (its 20 trials would all be NaN)...
         new_raw, new_state = jax.lax.cond(finite, update, hold, (free_raw, opt_state, grads))
@@ -276,9 +266,7 @@ def make_lbfgs_step(
         new_raw = jax.tree_util.tree_map(keep, new_raw, free_raw)
         new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
         evaluations = trials + fresh
-        # the terms' names and dtypes as the loss gives them (traced, not run)
-        shapes = jax.eval_shape(loss, free_raw, roads)[1]
-        terms = {k: jnp.full(v.shape, jnp.nan, v.dtype) for k, v in shapes.items()}
+        terms = {name: jnp.full((), jnp.nan, jnp.result_type(value)) for name in TERMS}
         return (
             new_raw,
             new_state,
@@ -434,7 +422,7 @@ def tune(
     else:
         finished = None
     step_fn = stepper.step
-    warmup = optimiser_spec.warmup_steps if optimiser_spec.name == "lbfgs" else 0
+    warmup = optimiser_spec.warmup_steps  # (0 but for lbfgs: make_optimiser refuses it)
     # The best smoothed cost that counted as an improvement (not the history's minimum:
     # on a slow decline they differ, and the plateau test must resume where it was).
     best = saved.get("best", min((h["smoothed_cost"] for h in history), default=np.inf))
