@@ -17,7 +17,8 @@ not counted as simulations) after every ``--score-every`` steps or generations (
 * **CMA-ES** (the ``cma`` package; MATLAB's ``tunefis`` offers GA and PSO, the same family),
   step size 0.3 raw units, its default population (15): each generation's population is
   simulated in one batched call (suspjax.fast, ``batch_params``) on one batch of training
-  roads it shares, drawn from ``fold_in(PRNGKey(12345), generation)``. It runs once for
+  roads it shares, drawn from ``fold_in(PRNGKey(12345), generation)`` (benchmarks/_cma.py;
+  the JSON records each seed's final mean, ``final_mean``). It runs once for
   each seed of ``--seeds`` (default 1,…,10). The seed is CMA-ES's own: the road stream is
   the same for every seed (the gradient tuner's first stream is the config's). Its count:
   the simulations until its mean's held-out cost first reaches the target. Each seed runs
@@ -123,15 +124,12 @@ NO_CMA = "--no-cma" in sys.argv[1:]
 
 import cma  # noqa: E402
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from _cma import cma_run, heldout_scorer, population_cost_fn, with_train_batch  # noqa: E402
 from _common import first_reaching, heldout_by, machine, table, write_json  # noqa: E402
-from jax.flatten_util import ravel_pytree  # noqa: E402
-from tuning import heldout_total, lbfgs_spec, setup_config, tuning_loss  # noqa: E402
+from tuning import lbfgs_spec, setup_config, tuning_loss  # noqa: E402
 
-from suspjax import fast  # noqa: E402
 from suspjax.parameterise import split  # noqa: E402
-from suspjax.tune_setup import road_sampler  # noqa: E402
 from suspjax.tuning import OptimiserSpec, make_stepper, tune  # noqa: E402
 
 
@@ -153,13 +151,6 @@ def run_options(s, cma: bool) -> dict:
         "gradient_optimiser": optimiser_label(s["opt"]),
         "cma": cma,
     }
-
-
-def heldout_scorer(s):
-    """``raw -> held-out cost`` (tuning.py's, from the raw parameters), jitted once: it is
-    scored thousands of times here."""
-    score = jax.jit(lambda raw: heldout_total(s, s["tunable"].to_params(raw, s["vehicle"])[1]))
-    return lambda raw: float(score(raw))
 
 
 def tuner_key(s, stream: int):
@@ -229,82 +220,6 @@ def gradient_run(s, score, replay, stream: int = 0):
     }
 
 
-def cma_run(s, score, seed: int, target: float, budget: int):
-    """CMA-ES from the thesis seed for ``budget`` simulations; where its mean's held-out
-    cost first reached ``target``."""
-    if split(s["tunable"].raw, s["tunable"].free)[1]:  # CMA-ES moves every raw leaf
-        raise SystemExit("derivative_free.py: the gradient tuner holds some parameters fixed")
-    x0, unravel = ravel_pytree(s["tunable"].raw)
-    x0 = np.asarray(x0, np.float64)
-    es = cma.CMAEvolutionStrategy(x0, 0.3, {"seed": seed, "verbose": -9})
-    key = jax.random.PRNGKey(12345)
-    sims, generation, history = 0, 0, []
-    t0 = time.perf_counter()
-    while sims < budget:
-        candidates = np.asarray(es.ask())
-        costs = np.asarray(
-            s["population_cost"](
-                jnp.asarray(candidates, jnp.float32), jax.random.fold_in(key, generation)
-            )
-        )
-        es.tell(list(candidates), list(costs.astype(float)))
-        sims += len(candidates) * s["batch"]
-        generation += 1
-        if generation % SCORE_EVERY == 0 or sims >= budget:  # and the budget's end
-            held = score(unravel(jnp.asarray(es.mean, jnp.float32)))
-            history.append(
-                {
-                    "generation": generation,
-                    "simulations": sims,
-                    "heldout_cost": held,
-                    "best_train": float(np.min(costs)),
-                }
-            )
-    reached = first_reaching(history, target)  # the run goes on, to the budget
-    return {
-        "seed": seed,
-        "popsize": int(es.popsize),
-        "dimension": int(x0.size),
-        "generations": generation,
-        "simulations_to_target": reached,
-        "simulations_run": sims,
-        "reached": reached is not None,
-        "best_heldout": min(h["heldout_cost"] for h in history),
-        "final_heldout": history[-1]["heldout_cost"],
-        "wall_s": time.perf_counter() - t0,
-        "history": history,
-    }
-
-
-def population_cost_fn(s):
-    """``(raws (pop, 48), key) -> (pop,)`` mean training cost, the population in one call."""
-    controller = fast.fuzzy_controller()
-    tunable, batch = s["tunable"], s["batch"]
-    _, unravel = ravel_pytree(tunable.raw)
-
-    @jax.jit
-    def population_cost(raws, key):
-        roads = s["setup"].sample_roads(key)  # the tuner's training roads
-        pop = raws.shape[0]
-        params = jax.vmap(lambda r: tunable.to_params(unravel(r), s["vehicle"])[1])(raws)
-        params = jax.tree_util.tree_map(lambda x: jnp.repeat(x, batch, axis=0), params)
-        tiled = jnp.tile(roads, (pop, 1, 1))
-        result = fast.simulate(
-            s["fmodel"],
-            s["vehicle"],
-            controller,
-            params,
-            tiled,
-            s["dt"],
-            metrics=False,
-            cost=s["cost"],
-            batch_params=True,
-        )
-        return result.cost["total"].reshape(pop, batch).mean(axis=1)
-
-    return population_cost
-
-
 def improvement_levels(seed_cost: float, grad: dict, rows: list[dict]) -> list[dict]:
     """For each fraction f of LEVELS, the held-out cost ``seed - f (seed - target)`` and the
     simulations each tuner needs to first reach it (from the scored curves), with CMA-ES's
@@ -365,15 +280,7 @@ def main():
     s = setup_config()
     s["batch"] = TRAIN_BATCH or s["train"]["batch"]
     if TRAIN_BATCH:  # both tuners' training batch; the cost and its references stay the config's
-        s["setup"] = s["setup"]._replace(
-            sample_roads=road_sampler(
-                s["train"]["duration"],
-                s["dt"],
-                TRAIN_BATCH,
-                s["setup"].road_options,
-                s["setup"].dtype,
-            )
-        )
+        s = with_train_batch(s, TRAIN_BATCH)
     if USE_LBFGS:
         s["opt"] = lbfgs_spec(s["opt"], LBFGS_WARMUP)
     s["population_cost"] = population_cost_fn(s)
@@ -390,12 +297,12 @@ def main():
     budget = CMA_BUDGET or (10 if OPTS["quick"] else 40) * grad["simulations_run"]
     rows = []
     for seed in SEEDS:
-        row = cma_run(s, score, seed, target, budget)
+        row = cma_run(s, score, seed, target, budget, SCORE_EVERY)
         row["ratio_vs_gradient"] = (row["simulations_to_target"] or row["simulations_run"]) / (
             grad_sims
         )
         rows.append(row)
-        print({k: v for k, v in row.items() if k != "history"}, flush=True)
+        print({k: v for k, v in row.items() if k not in ("history", "final_mean")}, flush=True)
     for row in rows:
         # the mean's held-out cost with AT_MULTIPLE x the gradient tuner's simulations: the
         # last score by then, and the mean of the last 5 (one score is one draw of noise)

@@ -88,6 +88,22 @@ class OptimiserSpec(NamedTuple):
         return 0.0 if self.name == "lbfgs" else 0.9
 
 
+def _check_positive(name: str, value, schedule_allowed: bool = False) -> None:
+    """Refuse, by name, a setting that optax would only fail on inside a trace (None, a
+    string) or turn into NaN or frozen steps (0, negative, NaN). A scalar array passes;
+    ``schedule_allowed``: so does an optax schedule (a callable of the step)."""
+    if schedule_allowed and callable(value):
+        return
+    try:  # (a string or a bool would convert: neither is a rate)
+        number = None if isinstance(value, str | bytes | bool | np.bool_) else float(value)
+    except (TypeError, ValueError):
+        number = None
+    finite_needed = name == "learning_rate"
+    if number is None or not number > 0 or (finite_needed and not np.isfinite(number)):
+        allowed = "a finite number > 0" if finite_needed else "a number > 0"
+        raise ValueError(f"{name}={value!r}: allowed is {allowed}")
+
+
 def make_optimiser(spec: OptimiserSpec) -> optax.GradientTransformation:
     """``optax.chain(clip_by_global_norm, <optimiser>(schedule))``; for ``lbfgs``,
     ``optax.lbfgs`` (zoom line search, ``spec.memory_size`` pairs) alone."""
@@ -95,6 +111,8 @@ def make_optimiser(spec: OptimiserSpec) -> optax.GradientTransformation:
         raise ValueError(f"optimiser {spec.name!r} is not one of {', '.join(OPTIMISERS)}")
     if spec.warmup_steps and spec.name != "lbfgs":
         raise ValueError(f"warmup_steps={spec.warmup_steps}: only lbfgs has a warm-up; use 0")
+    _check_positive("learning_rate", spec.learning_rate, schedule_allowed=True)
+    _check_positive("clip_norm", spec.clip_norm)  # (inf: no clipping)
     if spec.name == "lbfgs":
         if spec.schedule != "constant":
             raise ValueError(
@@ -347,7 +365,9 @@ def _history_csv(history: list[dict]) -> str:
 
 
 class _Progress:
-    def __init__(self, label: str, total: int, stream=sys.stderr):
+    def __init__(self, label: str, total: int, stream=None):
+        # sys.stderr when the run starts, not at import: contextlib.redirect_stderr works
+        stream = sys.stderr if stream is None else stream
         self.label, self.total, self.stream = label, total, stream
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self.start = time.perf_counter()

@@ -18,7 +18,9 @@ universe edge, K_min > 0) and h is small enough that no sample crosses one.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import time
 from typing import Any, NamedTuple
 
@@ -732,7 +734,10 @@ def test_lbfgs_minimises_one_fixed_batch_as_scipy_does(quarter, warmup):
     assert all(np.isnan(result.history[warmup][t]) for t in TERMS)
     if warmup:
         adam = OptimiserSpec(learning_rate=0.05, steps=warmup, patience=100)
-        alone = tune(tunable, loss, sample_roads, adam, key=key, vehicle=quarter.vehicle)
+        progress = io.StringIO()
+        with contextlib.redirect_stderr(progress):  # the progress line follows sys.stderr
+            alone = tune(tunable, loss, sample_roads, adam, key=key, vehicle=quarter.vehicle)
+        assert f"{warmup:>4}/{warmup} cost" in progress.getvalue()
         for a, b in zip(alone.history, result.history[:warmup], strict=True):
             assert [a[k] for k in ("cost", "grad_norm", *TERMS)] == [
                 b[k] for k in ("cost", "grad_norm", *TERMS)
@@ -886,13 +891,27 @@ def test_lbfgs_state_keeps_its_types_so_the_step_compiles_once():
     assert avals(new_state) == avals(state) and avals(new_raw) == avals(raw)
 
 
-def test_lbfgs_refuses_a_schedule():
+def test_optimiser_refuses_bad_settings_by_name():
     with pytest.raises(ValueError, match="schedule 'cosine': lbfgs takes none.*'constant'"):
         make_optimiser(OptimiserSpec(name="lbfgs", schedule="cosine"))
     with pytest.raises(ValueError, match="optimiser 'bfgs' is not one of adam, .*lbfgs"):
         make_optimiser(OptimiserSpec(name="bfgs"))
     with pytest.raises(ValueError, match="warmup_steps=5: only lbfgs has a warm-up"):
         make_optimiser(OptimiserSpec(warmup_steps=5))
+    for field, value in (
+        ("clip_norm", None),
+        ("clip_norm", 0.0),
+        ("clip_norm", True),
+        ("learning_rate", -0.1),
+        ("learning_rate", float("nan")),
+        ("learning_rate", "0.05"),
+    ):
+        with pytest.raises(ValueError, match=rf"{field}={value!r}: allowed is .*number > 0"):
+            make_optimiser(OptimiserSpec(**{field: value}))
+    # numbers of any kind pass, and an optax schedule as the learning rate
+    for value in (np.float32(0.05), jnp.asarray(0.05), 1):
+        make_optimiser(OptimiserSpec(learning_rate=value, clip_norm=value))
+    make_optimiser(OptimiserSpec(learning_rate=optax.constant_schedule(0.05)))
     assert OptimiserSpec(name="lbfgs").plateau_smoothing == 0.0
     assert OptimiserSpec().plateau_smoothing == 0.9
 
