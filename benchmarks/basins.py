@@ -23,13 +23,16 @@ whether the gradient tuner can get there:
    in every raw parameter (numpy's ``default_rng(k)``), each scored as in 1;
 4. with ``--groups``, the tuner again from the thesis seed with CMA-ES's centres, widths or
    rule outputs alone, with all of its groups but one of those, and with all but its
-   scalings and gain (which groups take the tuner to CMA-ES's region?).
+   scalings and gain (which groups take the tuner to CMA-ES's region?);
+5. with ``--schedules``, the tuner from the thesis seed with more steps or a larger
+   learning rate (:data:`SCHEDULES`; the config's cosine schedule, clip and plateau test):
+   is its end from the thesis seed a step limit rather than the bottom of its basin?
 
 Prints the tables and writes ``basins.json``. ``--quick``: CMA-ES for 3 000 simulations,
 2 starts, 4 × 16 fresh roads (a check that the script runs, not a result).
 
     python benchmarks/basins.py [--quick] [--cma-seed N] [--cma-batch N] [--cma-budget N]
-        [--starts N] [--fresh-batches N] [--groups]
+        [--starts N] [--fresh-batches N] [--groups] [--schedules]
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ OPTS = setup(
         "--starts": 1,
         "--fresh-batches": 1,
         "--groups": 0,
+        "--schedules": 0,
     },
 )
 QUICK = OPTS["quick"]
@@ -61,6 +65,7 @@ STARTS = int_option(sys.argv[1:], "--starts", minimum=0)
 STARTS = (2 if QUICK else 8) if STARTS is None else STARTS
 FRESH_BATCHES = int_option(sys.argv[1:], "--fresh-batches") or (4 if QUICK else 32)
 GROUPS = "--groups" in sys.argv[1:]
+SCHEDULES_ON = "--schedules" in sys.argv[1:]
 #: Where the fresh roads come from: a root key neither tuner draws from.
 FRESH_KEY = 777
 #: The raw groups that the start "the seed with CMA-ES's scalings and gain" takes from
@@ -69,6 +74,9 @@ SCALES = ("input_scaling", "output_gain")
 #: ``--groups``: the FLC's raw groups taken from CMA-ES's mean one at a time, and all but
 #: one at a time (suspjax.parameterise's fuzzy groups; SCALES counts as one).
 GROUP_SETS = (("centres",), ("widths",), ("rule_outputs",))
+#: ``--schedules``: (steps, peak learning rate) for the tuner from the thesis seed; the
+#: config's is (150, 0.05).
+SCHEDULES = ((300, 0.05), (600, 0.05), (150, 0.1), (150, 0.2), (300, 0.2))
 #: The line's points, in units of the step from the gradient tuner's end to CMA-ES's.
 LINE = tuple(round(-0.2 + 0.1 * i, 1) for i in range(15))
 
@@ -115,14 +123,14 @@ def fresh_cost_fn(s):
     return fresh
 
 
-def tuned(s, loss, raw) -> tuple[dict, int, str]:
-    """The config's gradient tuner from ``raw`` (its training roads, quietly)."""
+def tuned(s, loss, raw, opt=None) -> tuple[dict, int, str]:
+    """The config's gradient tuner (or ``opt``) from ``raw`` (its training roads, quietly)."""
     with contextlib.redirect_stderr(io.StringIO()):  # tune's progress line
         result = tune(
             s["tunable"]._replace(raw=raw),
             loss,
             s["setup"].sample_roads,
-            s["opt"],
+            s["opt"] if opt is None else opt,
             key=s["key"],
             vehicle=s["vehicle"],
         )
@@ -131,7 +139,8 @@ def tuned(s, loss, raw) -> tuple[dict, int, str]:
 
 def described(name, raw, score, fresh, reference) -> dict:
     """One controller's scores: held-out, fresh roads' mean, paired difference to
-    ``reference`` (fresh-road costs) and its standard error, and its scalings."""
+    ``reference`` (fresh-road costs) and its standard error, its scalings and its raw
+    parameters."""
     costs = fresh(raw)
     diff = costs - reference
     return {
@@ -142,6 +151,8 @@ def described(name, raw, score, fresh, reference) -> dict:
         "difference_sem": float(diff.std(ddof=1) / np.sqrt(diff.size)),
         "input_scaling_raw": [float(v) for v in np.asarray(raw["input_scaling"])],
         "output_gain_raw": float(raw["output_gain"]),
+        # every raw group (suspjax.parameterise), so a row's controller can be rebuilt
+        "raw": jax.tree.map(lambda v: np.asarray(v).tolist(), raw),
     }
 
 
@@ -222,6 +233,22 @@ def main():
                     "stopped": stopped,
                 }
             )
+    for steps_limit, rate in SCHEDULES if SCHEDULES_ON else ():
+        opt = s["opt"]._replace(steps=steps_limit, learning_rate=rate)
+        raw_o, steps, stopped = tuned(s, loss, s["tunable"].raw, opt)
+        rows.append(
+            {
+                **described(
+                    f"gradient tuner from the thesis seed, {steps_limit} steps at {rate}",
+                    raw_o,
+                    score,
+                    fresh,
+                    reference,
+                ),
+                "steps": steps,
+                "stopped": stopped,
+            }
+        )
     for k in range(STARTS):
         noise = np.random.default_rng(k).normal(size=x_seed.shape)
         start = unravel(x_seed + jnp.asarray(noise, x_seed.dtype))
@@ -257,6 +284,7 @@ def main():
             "cma_batch": CMA_BATCH,
             "cma_budget": CMA_BUDGET,
             "starts": STARTS,
+            "schedules": [list(x) for x in SCHEDULES] if SCHEDULES_ON else [],
             "fresh_roads": int(reference.size),
             "fresh_batches": FRESH_BATCHES,
             "fresh_key": FRESH_KEY,

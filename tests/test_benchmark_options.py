@@ -79,7 +79,7 @@ ACCEPTED = [
     ),
     ("derivative_free.py", "--quick", "--lbfgs", "--lbfgs-warmup", "10", "--no-cma"),
     ("basins.py", "--quick", "--cma-seed", "3", "--cma-batch", "4", "--cma-budget", "900"),
-    ("basins.py", "--starts", "0", "--fresh-batches", "2", "--groups"),
+    ("basins.py", "--starts", "0", "--fresh-batches", "2", "--groups", "--schedules"),
     ("gradient.py", "--quick", "--flag", "--cpu-threads", "1"),
     ("peers.py", "--quick", "--flag"),
     ("tuning.py", "--quick", "--flag"),
