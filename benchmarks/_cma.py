@@ -42,11 +42,13 @@ def heldout_scorer(s):
     return lambda raw: float(score(raw))
 
 
-def cma_run(s, score, seed: int, target: float, budget: int, score_every: int = 1):
+def cma_run(s, score, seed: int, target: float, budget: int, score_every: int = 1, keep_at=()):
     """CMA-ES from the thesis seed for ``budget`` simulations, its mean scored on the
     held-out roads every ``score_every`` generations (and at the budget's end); where that
     score first reached ``target``, and the mean it ended with (``final_mean``: the raw
-    parameters, flattened by ``ravel_pytree``)."""
+    parameters, flattened by ``ravel_pytree``). ``keep_at``: simulation counts at which to
+    keep the mean too (``means_at``: ``{n: (simulations, mean)}``, after the first
+    generation that brings the count to ``n`` or more)."""
     if split(s["tunable"].raw, s["tunable"].free)[1]:  # CMA-ES moves every raw leaf
         raise SystemExit("CMA-ES: the gradient tuner holds some parameters fixed")
     x0, unravel = ravel_pytree(s["tunable"].raw)
@@ -54,7 +56,7 @@ def cma_run(s, score, seed: int, target: float, budget: int, score_every: int = 
     x0 = np.asarray(x0, np.float64)
     es = cma.CMAEvolutionStrategy(x0, 0.3, {"seed": seed, "verbose": -9})
     key = jax.random.PRNGKey(12345)
-    sims, generation, history = 0, 0, []
+    sims, generation, history, means_at = 0, 0, [], {}
     t0 = time.perf_counter()
     while sims < budget:
         candidates = np.asarray(es.ask())
@@ -66,6 +68,9 @@ def cma_run(s, score, seed: int, target: float, budget: int, score_every: int = 
         es.tell(list(candidates), list(costs.astype(float)))
         sims += len(candidates) * s["batch"]
         generation += 1
+        for n in keep_at:
+            if sims >= n and n not in means_at:
+                means_at[n] = (sims, [float(v) for v in es.mean])
         if generation % score_every == 0 or sims >= budget:  # and the budget's end
             held = score(unravel(jnp.asarray(es.mean, dtype)))
             history.append(
@@ -89,6 +94,7 @@ def cma_run(s, score, seed: int, target: float, budget: int, score_every: int = 
         "final_heldout": history[-1]["heldout_cost"],
         "wall_s": time.perf_counter() - t0,
         "final_mean": [float(v) for v in es.mean],
+        **({"means_at": means_at} if keep_at else {}),
         "history": history,
     }
 

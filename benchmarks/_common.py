@@ -44,6 +44,25 @@ def int_option(argv, name: str, minimum: int = 1) -> int | None:
     return number
 
 
+def int_list_option(argv, name: str, default: list[int]) -> list[int]:
+    """The comma-separated distinct whole numbers after ``name`` in ``argv`` (``default``
+    when absent); a missing or bad value exits with a message naming the option."""
+    if name not in argv:
+        return list(default)
+    i = argv.index(name) + 1
+    text = argv[i] if i < len(argv) else ""
+    try:
+        numbers = [int(part) for part in text.split(",")]
+    except ValueError:
+        numbers = []
+    if not numbers or len(set(numbers)) != len(numbers):
+        raise SystemExit(
+            f"{name} {text!r}: allowed is a comma-separated list of distinct whole numbers "
+            "(e.g. 1,2,3)"
+        )
+    return numbers
+
+
 def without(argv: list[str], name: str) -> list[str]:
     """``argv`` without the option ``name`` and the value after it."""
     if name not in argv:

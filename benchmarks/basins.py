@@ -27,12 +27,15 @@ whether the gradient tuner can get there:
 5. with ``--schedules``, the tuner from the thesis seed with more steps or a larger
    learning rate (:data:`SCHEDULES`; the config's cosine schedule, clip and plateau test):
    is its end from the thesis seed a step limit rather than the bottom of its basin?
+6. with ``--handoff N1,N2,...``, the tuner from CMA-ES's mean after N1, N2, ... of its
+   simulations (a CMA-ES stage, then the gradient tuner: from how early does the mean's
+   region hold?).
 
 Prints the tables and writes ``basins.json``. ``--quick``: CMA-ES for 3 000 simulations,
 2 starts, 4 × 16 fresh roads (a check that the script runs, not a result).
 
     python benchmarks/basins.py [--quick] [--cma-seed N] [--cma-batch N] [--cma-budget N]
-        [--starts N] [--fresh-batches N] [--groups] [--schedules]
+        [--starts N] [--fresh-batches N] [--groups] [--schedules] [--handoff N1,N2,...]
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ import io
 import sys
 import time
 
-from _common import int_option, setup  # noqa: I001
+from _common import int_list_option, int_option, setup  # noqa: I001
 
 OPTS = setup(
     sys.argv[1:],
@@ -55,6 +58,7 @@ OPTS = setup(
         "--fresh-batches": 1,
         "--groups": 0,
         "--schedules": 0,
+        "--handoff": 1,
     },
 )
 QUICK = OPTS["quick"]
@@ -66,6 +70,12 @@ STARTS = (2 if QUICK else 8) if STARTS is None else STARTS
 FRESH_BATCHES = int_option(sys.argv[1:], "--fresh-batches") or (4 if QUICK else 32)
 GROUPS = "--groups" in sys.argv[1:]
 SCHEDULES_ON = "--schedules" in sys.argv[1:]
+HANDOFF = sorted(int_list_option(sys.argv[1:], "--handoff", []))
+if HANDOFF and not 0 < HANDOFF[0] <= HANDOFF[-1] < CMA_BUDGET:
+    raise SystemExit(
+        f"--handoff {','.join(map(str, HANDOFF))}: allowed are simulation counts > 0 and "
+        f"below --cma-budget ({CMA_BUDGET})"
+    )
 #: Where the fresh roads come from: a root key neither tuner draws from.
 FRESH_KEY = 777
 #: The raw groups that the start "the seed with CMA-ES's scalings and gain" takes from
@@ -169,7 +179,9 @@ def main():
     gradient_wall = time.perf_counter() - t0
     cs = with_train_batch(s, CMA_BATCH)
     cs["population_cost"] = population_cost_fn(cs)
-    cma = cma_run(cs, score, CMA_SEED, target=-np.inf, budget=CMA_BUDGET, score_every=1)
+    cma = cma_run(
+        cs, score, CMA_SEED, target=-np.inf, budget=CMA_BUDGET, score_every=1, keep_at=HANDOFF
+    )
     raw_cma = unravel(jnp.asarray(cma["final_mean"], x_seed.dtype))  # (_cma's dtype too)
 
     reference = fresh(raw_gradient)
@@ -233,6 +245,25 @@ def main():
                     "stopped": stopped,
                 }
             )
+    for n in HANDOFF:
+        simulations, mean = cma["means_at"][n]
+        start = unravel(jnp.asarray(mean, x_seed.dtype))
+        raw_h, steps, stopped = tuned(s, loss, start)
+        rows.append(
+            {
+                **described(
+                    f"gradient tuner from CMA-ES's mean after {simulations} simulations",
+                    raw_h,
+                    score,
+                    fresh,
+                    reference,
+                ),
+                "start_heldout_cost": score(start),
+                "handoff_simulations": simulations,
+                "steps": steps,
+                "stopped": stopped,
+            }
+        )
     for steps_limit, rate in SCHEDULES if SCHEDULES_ON else ():
         opt = s["opt"]._replace(steps=steps_limit, learning_rate=rate)
         raw_o, steps, stopped = tuned(s, loss, s["tunable"].raw, opt)
@@ -285,6 +316,7 @@ def main():
             "cma_budget": CMA_BUDGET,
             "starts": STARTS,
             "schedules": [list(x) for x in SCHEDULES] if SCHEDULES_ON else [],
+            "handoff": HANDOFF,
             "fresh_roads": int(reference.size),
             "fresh_batches": FRESH_BATCHES,
             "fresh_key": FRESH_KEY,

@@ -68,7 +68,7 @@ from __future__ import annotations
 import sys
 import time
 
-from _common import int_option, setup  # noqa: I001
+from _common import int_list_option, int_option, setup  # noqa: I001
 
 OPTS = setup(
     sys.argv[1:],
@@ -86,24 +86,7 @@ OPTS = setup(
 )
 
 
-def _seeds(argv) -> list[int]:
-    if "--seeds" not in argv:
-        return list(range(1, 11))
-    i = argv.index("--seeds") + 1
-    text = argv[i] if i < len(argv) else ""
-    try:
-        seeds = [int(part) for part in text.split(",")]
-    except ValueError:
-        seeds = []
-    if not seeds or len(set(seeds)) != len(seeds):
-        raise SystemExit(
-            f"--seeds {text!r}: allowed is a comma-separated list of distinct whole numbers "
-            "(e.g. 1,2,3)"
-        )
-    return seeds
-
-
-SEEDS = _seeds(sys.argv[1:])
+SEEDS = int_list_option(sys.argv[1:], "--seeds", list(range(1, 11)))
 #: Fractions of the gradient tuner's improvement on the seed FLC's held-out cost at which
 #: both counts are also read (1.0: the target itself).
 LEVELS = (0.5, 0.8, 0.9, 0.95, 0.98, 0.99, 1.0)

@@ -80,6 +80,7 @@ ACCEPTED = [
     ("derivative_free.py", "--quick", "--lbfgs", "--lbfgs-warmup", "10", "--no-cma"),
     ("basins.py", "--quick", "--cma-seed", "3", "--cma-batch", "4", "--cma-budget", "900"),
     ("basins.py", "--starts", "0", "--fresh-batches", "2", "--groups", "--schedules"),
+    ("basins.py", "--quick", "--handoff", "900,300"),
     ("gradient.py", "--quick", "--flag", "--cpu-threads", "1"),
     ("peers.py", "--quick", "--flag"),
     ("tuning.py", "--quick", "--flag"),
@@ -113,6 +114,16 @@ def test_bad_seeds_are_refused_by_name(value):
     out = _run("derivative_free.py", "--seeds", value)
     assert out.returncode == 1, out.stderr[-2000:]
     assert f"--seeds {value!r}: allowed is a comma-separated list of distinct" in out.stderr
+    assert "blocked by the test" not in out.stderr  # refused before any import
+
+
+@pytest.mark.parametrize(
+    "argv", [("--handoff", "0,6000"), ("--handoff", "24000"), ("--quick", "--handoff", "5000")]
+)
+def test_a_handoff_outside_the_cma_budget_is_refused_by_name(argv):
+    out = _run("basins.py", *argv)
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert "allowed are simulation counts > 0 and below --cma-budget" in out.stderr
     assert "blocked by the test" not in out.stderr  # refused before any import
 
 
