@@ -99,6 +99,7 @@ from jax.flatten_util import ravel_pytree  # noqa: E402
 from tuning import setup_config, tuning_loss  # noqa: E402
 
 from suspjax import fast  # noqa: E402
+from suspjax.parameterise import FAMILY_GROUPS  # noqa: E402
 from suspjax.tuning import tune  # noqa: E402
 
 
@@ -200,98 +201,39 @@ def main():
             "stopped": f"budget {CMA_BUDGET}",
         },
     ]
-    raw_back, steps, stopped = tuned(s, loss, raw_cma)
-    rows.append(
-        {
-            **described("gradient tuner from CMA-ES's mean", raw_back, score, fresh, reference),
-            "steps": steps,
-            "stopped": stopped,
-        }
-    )
+
+    def tuned_row(name, start, opt=None, start_cost=True, **extra) -> dict:
+        """The tuner (``opt``: None, the config's) from ``start``, described as a row."""
+        raw, steps, stopped = tuned(s, loss, start, opt)
+        row = described(name, raw, score, fresh, reference)
+        if start_cost:
+            row["start_heldout_cost"] = score(start)
+        return {**row, **extra, "steps": steps, "stopped": stopped}
+
+    rows.append(tuned_row("gradient tuner from CMA-ES's mean", raw_cma, start_cost=False))
     # only the scalings and the gain of CMA-ES's mean, the rest the thesis seed's
     scaled = {k: raw_cma[k] if k in SCALES else v for k, v in s["tunable"].raw.items()}
-    raw_scaled, steps, stopped = tuned(s, loss, scaled)
-    rows.append(
-        {
-            **described(
-                "gradient tuner from the seed with CMA-ES's scalings and gain",
-                raw_scaled,
-                score,
-                fresh,
-                reference,
-            ),
-            "start_heldout_cost": score(scaled),
-            "steps": steps,
-            "stopped": stopped,
-        }
-    )
+    rows.append(tuned_row("gradient tuner from the seed with CMA-ES's scalings and gain", scaled))
     if GROUPS:
-        every = ("centres", "widths", "rule_outputs", *SCALES)
+        every = (*(g for g in FAMILY_GROUPS["fuzzy"] if g not in SCALES), *SCALES)
         sets = [*GROUP_SETS, *(tuple(g for g in every if g not in one) for one in GROUP_SETS)]
         for taken in [*sets, tuple(g for g in every if g not in SCALES)]:
             start = {k: raw_cma[k] if k in taken else v for k, v in s["tunable"].raw.items()}
-            raw_g, steps, stopped = tuned(s, loss, start)
-            rows.append(
-                {
-                    **described(
-                        f"gradient tuner from the seed with CMA-ES's {' + '.join(taken)}",
-                        raw_g,
-                        score,
-                        fresh,
-                        reference,
-                    ),
-                    "start_heldout_cost": score(start),
-                    "steps": steps,
-                    "stopped": stopped,
-                }
-            )
+            name = f"gradient tuner from the seed with CMA-ES's {' + '.join(taken)}"
+            rows.append(tuned_row(name, start))
     for n in HANDOFF:
         simulations, mean = cma["means_at"][n]
         start = unravel(jnp.asarray(mean, x_seed.dtype))
-        raw_h, steps, stopped = tuned(s, loss, start)
-        rows.append(
-            {
-                **described(
-                    f"gradient tuner from CMA-ES's mean after {simulations} simulations",
-                    raw_h,
-                    score,
-                    fresh,
-                    reference,
-                ),
-                "start_heldout_cost": score(start),
-                "handoff_simulations": simulations,
-                "steps": steps,
-                "stopped": stopped,
-            }
-        )
+        name = f"gradient tuner from CMA-ES's mean after {simulations} simulations"
+        rows.append(tuned_row(name, start, handoff_simulations=simulations))
     for steps_limit, rate in SCHEDULES if SCHEDULES_ON else ():
         opt = s["opt"]._replace(steps=steps_limit, learning_rate=rate)
-        raw_o, steps, stopped = tuned(s, loss, s["tunable"].raw, opt)
-        rows.append(
-            {
-                **described(
-                    f"gradient tuner from the thesis seed, {steps_limit} steps at {rate}",
-                    raw_o,
-                    score,
-                    fresh,
-                    reference,
-                ),
-                "steps": steps,
-                "stopped": stopped,
-            }
-        )
+        name = f"gradient tuner from the thesis seed, {steps_limit} steps at {rate}"
+        rows.append(tuned_row(name, s["tunable"].raw, opt, start_cost=False))
     for k in range(STARTS):
         noise = np.random.default_rng(k).normal(size=x_seed.shape)
         start = unravel(x_seed + jnp.asarray(noise, x_seed.dtype))
-        raw_k, steps, stopped = tuned(s, loss, start)
-        rows.append(
-            {
-                **described(f"gradient tuner from start {k}", raw_k, score, fresh, reference),
-                "start_heldout_cost": score(start),
-                "steps": steps,
-                "stopped": stopped,
-            }
-        )
+        rows.append(tuned_row(f"gradient tuner from start {k}", start))
 
     # the line from the gradient tuner's end to CMA-ES's, on the first 128 fresh roads
     x_gradient = ravel_pytree(raw_gradient)[0]

@@ -317,3 +317,23 @@ def test_the_batch_reader_reads_at_10x_only_seeds_whose_budget_got_there(batches
     assert got["median"] == full["median"]  # the crossings are read all the same
     # settled: the gradient tuner's own window reaches its last 5 by its last step
     assert batches.first_reaching(batches.settled(grad["curve"]), grad["heldout_last5"])
+
+
+def test_the_basins_reader_reads_a_hand_off_run_and_refuses_other_folders(tmp_path):
+    run = BENCHMARKS / "results" / "run35" / "handoff_seed1_batch8"
+    script = str(BENCHMARKS / "basins_read.py")  # (with JAX: it rebuilds the parameters)
+    out = subprocess.run(
+        [sys.executable, script, str(run)], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = {line.split(" | ")[0][2:]: line for line in out.stdout.splitlines()}
+    # the thesis seed's middle set: σ = 1 (scaled input) at an input scaling of 1, i.e. 1 m
+    assert rows["thesis seed"].endswith("| 100.0 | – | – |")
+    # CMA-ES's mean after 9 000 simulations, then 71 steps × 16 roads; CMA-ES's own mean
+    # first scores as low after 25 800, and never as low as the 12 000 hand-off's end
+    after = "gradient tuner from CMA-ES's mean after"
+    assert rows[f"{after} 9000 simulations"].endswith("| 1.2 | 10136 | 25800 |")
+    assert rows[f"{after} 12000 simulations"].endswith("| 1.4 | 13472 | – |")
+    out = _run("basins_read.py", str(tmp_path))  # refused before any import
+    assert out.returncode == 1 and "give folders that hold basins.json" in out.stderr
+    assert "blocked by the test" not in out.stderr
