@@ -8,12 +8,22 @@ simulations are CMA-ES's before it plus the config's training batch × the tuner
 "CMA-ES alone" is where CMA-ES's own mean first scored as low on the held-out roads
 (``–``: not within its budget). docs/PERFORMANCE.md's run 35 reads these tables.
 
-    python benchmarks/basins_read.py DIR [DIR ...]
+``--params-json FILE`` also writes every row's controller, in the constrained values
+``python -m suspjax.tune`` writes, as a params.json (entries ``DIRNAME/row``, the row's name
+in lower case with ``_`` for every run of other characters), so that a config can start
+from one of them (``params_from``, docs/TUNING.md).
+
+A DIR that holds a ``python -m suspjax.tune`` run instead (params.json and metrics.json,
+such as run 36's) gets a table of its fuzzy controllers: the held-out cost
+(``iso_c_heldout``), steps and stop, and every deflection set's σ in cm, from params.json.
+
+    python benchmarks/basins_read.py DIR [DIR ...] [--params-json FILE]
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -21,24 +31,54 @@ from _common import first_reaching, setup  # noqa: I001
 
 # before JAX (benchmarks/tuning.py sets it up too, from sys.argv, which holds folders here)
 setup([a for a in sys.argv[1:] if a in ("-h", "--help")], doc=__doc__, options={})
-DIRS = [Path(a) for a in sys.argv[1:]]
-if not DIRS or not all((d / "basins.json").is_file() for d in DIRS):
-    raise SystemExit(f"give folders that hold basins.json (basins.py's runs); got {sys.argv[1:]}")
+ARGS = sys.argv[1:]
+PARAMS_JSON = None
+if "--params-json" in ARGS:
+    at = ARGS.index("--params-json")
+    if at + 1 >= len(ARGS):
+        raise SystemExit("--params-json needs a file name")
+    PARAMS_JSON = Path(ARGS[at + 1])
+    ARGS = ARGS[:at] + ARGS[at + 2 :]
+DIRS = [Path(a) for a in ARGS]
+
+
+def _tune_run(d: Path) -> bool:
+    return (d / "params.json").is_file() and (d / "metrics.json").is_file()
+
+
+if not DIRS or not all((d / "basins.json").is_file() or _tune_run(d) for d in DIRS):
+    raise SystemExit(
+        "give folders that hold basins.json (basins.py's runs) or params.json and "
+        f"metrics.json (a tune run's); got {ARGS}"
+    )
 
 import jax.numpy as jnp  # noqa: E402
 from _common import table  # noqa: E402
 from tuning import setup_config  # noqa: E402
 
+from suspjax import params_file  # noqa: E402
+from suspjax.io import write_json  # noqa: E402
 
-def middle_sigma_m(s, raw_json) -> float:
-    """σ of the deflection input's middle set, in metres of deflection, for a row's ``raw``."""
+
+def row_params(s, raw_json):
+    """A row's FLC parameters, from its ``raw`` through the config's Tunable."""
     raw = {
         k: tuple(jnp.asarray(x, v[0].dtype) for x in raw_json[k])
         if isinstance(v, tuple)
         else jnp.asarray(raw_json[k], v.dtype)
         for k, v in s["tunable"].raw.items()
     }
-    params = s["tunable"].to_params(raw, s["vehicle"])[1]
+    return s["tunable"].to_params(raw, s["vehicle"])[1]
+
+
+def entry_name(folder: Path, row: str) -> str:
+    """``DIRNAME/row``: the row's name in lower case, ``_`` for runs of other characters."""
+    return f"{folder.name}/{re.sub(r'[^a-z0-9]+', '_', row.lower()).strip('_')}"
+
+
+def middle_sigma_m(s, raw_json) -> float:
+    """σ of the deflection input's middle set, in metres of deflection, for a row's ``raw``."""
+    params = row_params(s, raw_json)
     widths = params.widths[0]  # input 0: the suspension deflection
     return float(widths[widths.shape[0] // 2] / params.input_scaling[0])
 
@@ -63,10 +103,54 @@ def rows_of(s, run: dict) -> list[dict]:
     return out
 
 
+def tune_rows(d: Path) -> list[dict]:
+    """A tune run's fuzzy controllers: held-out cost, steps, stop, deflection sets' σ."""
+    params = json.loads((d / "params.json").read_text())
+    metrics = json.loads((d / "metrics.json").read_text())
+    out = []
+    for name, entry in params.items():
+        if entry["type"] != "fuzzy" or "centres" not in entry["params"]:
+            continue  # (a preview-wrapped FLC keeps its sets under "base")
+        p = entry["params"]
+        sigma = [100 * w / p["input_scaling"][0] for w in p["widths"][0]]
+        out.append(
+            {
+                "controller": name,
+                "heldout": f"{metrics[name]['iso_c_heldout']['cost']:.4f}",
+                "steps": entry.get("steps"),
+                "stopped": entry.get("stopped"),
+                "sigma_cm": ", ".join(f"{v:.1f}" for v in sigma),
+            }
+        )
+    return out
+
+
 def main():
     s = setup_config()
+    saved = {}
     for d in DIRS:
+        if not (d / "basins.json").is_file():
+            print(f"\n{d}")
+            columns = [
+                ("controller", "controller"),
+                ("heldout", "held-out cost"),
+                ("steps", "steps"),
+                ("stopped", "stopped by"),
+                ("sigma_cm", "deflection's sets σ (cm)"),
+            ]
+            print(table(tune_rows(d), columns))
+            continue
         run = json.loads((d / "basins.json").read_text())
+        for r in run["controllers"]:
+            if "raw" in r:
+                name = entry_name(d, r["controller"])
+                if name in saved:  # two rows that differ only in punctuation, or a folder twice
+                    raise SystemExit(f"--params-json: two rows would both be named {name!r}")
+                saved[name] = {
+                    "type": "fuzzy",
+                    "params": params_file.to_json(row_params(s, r["raw"])),
+                    "heldout_cost": r["heldout_cost"],
+                }
         print(f"\n{d}")
         print(
             table(
@@ -84,6 +168,9 @@ def main():
                 ],
             )
         )
+    if PARAMS_JSON is not None:
+        write_json(PARAMS_JSON, saved)
+        print(f"\nwrote {PARAMS_JSON} ({len(saved)} controllers)")
 
 
 if __name__ == "__main__":

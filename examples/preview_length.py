@@ -52,13 +52,17 @@ def main(argv=None) -> int:
         name = f"{args.base}_h{round(1000 * horizon):03d}ms"
         step = (base.get("preview") or {}).get("step", 0.01)
         spec = {**{k: v for k, v in base.items() if k != "preview"}, "name": name}
+        loaded = dict(base.get("params_from") or {})
+        if loaded.get("file") and not loaded.get("controller"):
+            # renamed here: still load the file's entry of the base's name
+            spec["params_from"] = {**loaded, "controller": args.base}
         if horizon > 0:
             spec["preview"] = {"horizon": horizon, "step": step}
         cfg["controllers"] = [{"name": "passive", "type": "passive"}, spec]
         cfg["tuning"]["tune"] = [{"controller": name}]
         if args.steps is not None:
             cfg["tuning"]["optimiser"]["steps"] = args.steps
-        cfg = load_config(cfg)
+        cfg = load_config(cfg, base_dir=Path(args.config).parent)  # params_from paths
         enable_dtype(cfg["simulation"]["dtype"])
         out = Path(args.out) / name
         out.mkdir(parents=True, exist_ok=True)

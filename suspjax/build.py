@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from suspjax import roads as road_lib
+from suspjax.config import PARAMETER_ENTRIES
 from suspjax.controllers import faults, fuzzy, lqr
 from suspjax.controllers import preview as preview_lib
 from suspjax.controllers.base import Controller
@@ -137,17 +138,6 @@ def _given(spec: dict, *names: str) -> dict:
     return {n: spec[n] for n in names if spec.get(n) is not None}
 
 
-#: The entries of a ``controllers[i]`` spec that only set the parameters (the params pytree),
-#: per type; every other entry (inputs, preview, fault, ...) shapes the pure functions.
-PARAMETER_ENTRIES = {
-    "passive": (),
-    "skyhook": ("sky_damping",),
-    "fuzzy": ("preset", "output_gain", "input_scaling"),
-    "fuzzy_pd": ("psf", "dsf", "kp_min", "kp_max", "kd_min", "kd_max", "force_limit"),
-    "lqr": ("weights", "body_acc", "susp_travel", "tire_deflection", "force", "q_diag", "r_diag"),
-}
-
-
 def construction(spec: dict) -> str:
     """What a ``controllers[i]`` entry's pure functions depend on: the entry without its
     name and its :data:`PARAMETER_ENTRIES`, as canonical JSON (the form of
@@ -165,6 +155,7 @@ def build_controller(
     dt: float,
     path: str = "",
     shared: dict | None = None,
+    dtype=None,
 ) -> BuiltController:
     """The controller pair and parameters for one ``controllers[i]`` entry.
 
@@ -174,8 +165,11 @@ def build_controller(
     simulation per controller object, compiles once for all of them (the thesis FLC, its
     antisymmetric preset and the tuned FLC; every LQR). Use one dict per ``model``: the
     corner names (faults) and corner count (fuzzy PD) it builds in are not in the key.
+    ``dtype`` (optional): the simulation's, in which parameters loaded from a file
+    (``params_from``) must be finite.
     """
     kind = spec["type"]
+    loading = (spec.get("params_from") or {}).get("file") is not None
     if kind == "passive":
         controller, params = passive(), ()
     elif kind == "skyhook":
@@ -189,7 +183,12 @@ def build_controller(
             **_given(spec, "psf", "dsf", "kp_min", "kp_max", "kd_min", "kd_max", "force_limit"),
         )
     elif kind == "lqr":
-        controller, params = lqr.state_feedback(), _lqr_params(spec, model, vehicle, path)
+        controller = lqr.state_feedback()
+        if loading:  # the gain comes from the file: only its shape is needed here
+            n_u = model.n_corners
+            params = lqr.LQRParams(jnp.zeros((n_u, 4 * n_u)))
+        else:
+            params = _lqr_params(spec, model, vehicle, path)
     else:  # the schema refuses other types
         raise ConfigError(f"{path}.type", kind, "unknown controller type")
     preview = spec.get("preview") or {}
@@ -198,6 +197,9 @@ def build_controller(
         window = preview_lib.preview_spec(preview["horizon"], preview["step"])
         controller = preview_lib.with_preview(controller, *window)
         params = preview_lib.PreviewParams(params, preview_lib.zero_gains(window.n_points))
+    own_vehicle = None
+    if loading:
+        params, own_vehicle = _saved_params(spec, params, model, vehicle, dt, path, dtype)
     fault = spec.get("fault", "none")
     if fault != "none":
         try:
@@ -206,7 +208,36 @@ def build_controller(
             raise ConfigError(f"{path}.fault", fault, str(err)) from None
     if shared is not None:
         controller = shared.setdefault((float(dt), construction(spec)), controller)
-    return BuiltController(spec["name"], controller, params, spec)
+    return BuiltController(spec["name"], controller, params, spec, own_vehicle)
+
+
+def _saved_params(spec: dict, template, model: Model, vehicle, dt: float, path: str, dtype):
+    """``(params, vehicle or None)`` from the entry's ``params_from`` (checked by
+    :func:`suspjax.config.load_config`), fitted to ``template``, the params it builds; a
+    loaded vehicle (a tuned passive's or skyhook's rates) must pass the time-step check."""
+    from suspjax import params_file
+
+    given = spec["params_from"]
+    where = f"{path}.params_from" if path else "params_from"
+    entry = params_file.read_entry(given["file"], given["controller"], given["sha256"], where)
+    changed = entry.get("vehicle")  # absent or null: none; {}: a tuned passive unchanged
+    try:
+        params = params_file.params_like(template, entry["params"], finite_in=dtype)
+        base = params.base if isinstance(params, preview_lib.PreviewParams) else params
+        params_file.check_values(spec["type"], base)
+        unchanged = changed is None or changed == {}
+        if not unchanged and spec["type"] not in ("passive", "skyhook"):
+            raise ValueError(
+                f"vehicle holds {changed!r}; only a passive or skyhook entry carries vehicle rates"
+            )
+        own_vehicle = None if unchanged else params_file.vehicle_like(vehicle, changed)
+    except ValueError as err:
+        raise ConfigError(
+            where, given["file"], f"its entry {given['controller']!r} does not fit: {err}"
+        ) from None
+    if own_vehicle is not None:
+        check_time_step(model, own_vehicle, dt, f"{where}.vehicle")
+    return params, own_vehicle
 
 
 def _build_fuzzy(spec: dict, path: str):
@@ -271,8 +302,15 @@ def build_all(cfg: dict):
     ]
     shared: dict = {}
     controllers = [
-        build_controller(c, model, vehicle, sim["dt"], f"controllers[{i}]", shared)
+        build_controller(c, model, vehicle, sim["dt"], f"controllers[{i}]", shared, dtype)
         for i, c in enumerate(cfg["controllers"])
     ]
-    vehicle = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), vehicle)
-    return model, vehicle, scenarios, controllers
+
+    def in_dtype(tree):
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), tree)
+
+    # A vehicle loaded with a controller (a tuned passive's rates) in the run's dtype too.
+    controllers = [
+        c if c.vehicle is None else c._replace(vehicle=in_dtype(c.vehicle)) for c in controllers
+    ]
+    return model, in_dtype(vehicle), scenarios, controllers

@@ -385,10 +385,72 @@ _preview = Section(
     "(gains g_j, N/m, start at 0, tuned as group `preview`).",
 )
 
+_params_from = Section(
+    "params_from",
+    (
+        Key(
+            "file",
+            "str",
+            None,
+            nullable=True,
+            doc="a params.json written by `python -m suspjax.tune`, relative to the config "
+            "file's folder; its values replace this entry's parameters, whose keys then stay "
+            "at their defaults (docs/TUNING.md); null = the parameters this entry configures",
+        ),
+        Key(
+            "controller",
+            "str",
+            None,
+            nullable=True,
+            doc="the entry of the file to load (null: this controller's name)",
+        ),
+        Key(
+            "sha256",
+            "str",
+            None,
+            nullable=True,
+            doc="pin the file's SHA-256 (null: any content; the loaded config records it)",
+        ),
+    ),
+    doc="Start from saved parameters (docs/TUNING.md): a tuned controller, scored on other "
+    "roads or tuned further. The entry's other keys still give its structure (inputs, "
+    "preview, fault); the file's values replace its parameters (whose keys must stay at "
+    "their defaults) and must fit that structure (same type, shapes and preview window).",
+)
+
+#: The entries of a ``controllers[i]`` spec that only set the parameters (the params pytree),
+#: per type; every other entry (inputs, preview, fault, ...) shapes the pure functions.
+PARAMETER_ENTRIES = {
+    "passive": ("params_from",),
+    "skyhook": ("sky_damping", "params_from"),
+    "fuzzy": ("preset", "output_gain", "input_scaling", "params_from"),
+    "fuzzy_pd": (
+        "psf",
+        "dsf",
+        "kp_min",
+        "kp_max",
+        "kd_min",
+        "kd_max",
+        "force_limit",
+        "params_from",
+    ),
+    "lqr": (
+        "weights",
+        "body_acc",
+        "susp_travel",
+        "tire_deflection",
+        "force",
+        "q_diag",
+        "r_diag",
+        "params_from",
+    ),
+}
+
+
 CONTROLLER = Variant(
     "controller",
     {
-        "passive": Section("passive", (_name, _fault, _preview), doc="u = 0"),
+        "passive": Section("passive", (_name, _fault, _preview, _params_from), doc="u = 0"),
         "skyhook": Section(
             "skyhook",
             (
@@ -396,6 +458,7 @@ CONTROLLER = Variant(
                 Key("sky_damping", "float", 2000.0, unit="N·s/m", minimum=0.0, doc="c_sky"),
                 _fault,
                 _preview,
+                _params_from,
             ),
             doc="u = −c_sky ż_s per corner",
         ),
@@ -433,6 +496,7 @@ CONTROLLER = Variant(
                 Key("saturate_inputs", "bool", True, doc="clip inputs to the universes"),
                 _fault,
                 _preview,
+                _params_from,
             ),
             doc="The thesis's Gaussian fuzzy controller, one per wheel (SPEC §5.2).",
         ),
@@ -477,6 +541,7 @@ CONTROLLER = Variant(
                 ),
                 _fault,
                 _preview,
+                _params_from,
             ),
             doc="Paper 001's fuzzy PD (SPEC §5.3); null keeps suspjax's documented default.",
         ),
@@ -533,6 +598,7 @@ CONTROLLER = Variant(
                 Key("r_diag", "list[float]", None, nullable=True, doc="user: diagonal of R"),
                 _fault,
                 _preview,
+                _params_from,
             ),
             doc="LQR on the linearised model (SPEC §5.4).",
         ),
@@ -872,6 +938,13 @@ def _check_tuning(cfg: dict) -> None:
                 "the printed thesis gain has no weights to tune; use "
                 "weights: thesis, physical or user",
             )
+        if spec["type"] == "lqr" and spec["params_from"]["file"] is not None:
+            raise ConfigError(
+                f"{path}.controller",
+                item["controller"],
+                "an LQR is tuned through its Riccati weights, and a gain from params_from "
+                "has none; tune the entry its gain came from",
+            )
         if item["free"] is not None:
             for j, g in enumerate(item["free"]):
                 if g not in groups:
@@ -1102,14 +1175,63 @@ def read_yaml(path: str | Path) -> Any:
         raise ConfigError("<file>", str(path), f"is not valid YAML: {problem}{where}") from None
 
 
-def load_config(path_or_data: str | Path | dict) -> dict:
+def _resolve_params_from(cfg: dict, base: Path) -> None:
+    """Each ``controllers[i].params_from``: the file found (relative to ``base``), its entry
+    read and of the controller's type; the file's absolute path, the entry's name and the
+    file's SHA-256 recorded in ``cfg`` (so ``config.json`` reruns from any working directory
+    and a ``--resume`` notices a changed file). The values themselves are read again, and
+    fitted to the controller, by :func:`suspjax.build.build_controller`."""
+    from suspjax.params_file import read_entry
+
+    for i, spec in enumerate(cfg["controllers"]):
+        path, given = f"controllers[{i}].params_from", spec["params_from"]
+        if given["file"] is None:
+            for key in ("controller", "sha256"):
+                if given[key] is not None:
+                    raise ConfigError(f"{path}.{key}", given[key], "needs params_from.file")
+            continue
+        keys = {k.name: k for k in CONTROLLER.variants[spec["type"]].keys}
+        for name in PARAMETER_ENTRIES[spec["type"]]:
+            # A parameter key set here would be overridden by the file: refuse it rather
+            # than ignore it (its default, as config.json holds it, is fine).
+            if name != "params_from" and spec[name] != keys[name].default:
+                raise ConfigError(
+                    f"controllers[{i}].{name}",
+                    spec[name],
+                    f"params_from replaces this entry's parameters; leave {name} out "
+                    f"(default {keys[name].default!r}) or leave params_from out",
+                )
+        try:
+            file = Path(given["file"]).expanduser()
+            file = (file if file.is_absolute() else base / file).resolve()
+        except (OSError, RuntimeError, ValueError) as err:
+            raise ConfigError(
+                f"{path}.file", given["file"], f"is not a usable path ({err})"
+            ) from None
+        name = given["controller"] or spec["name"]
+        entry = read_entry(file, name, given["sha256"], path, given=given["file"])
+        if entry["type"] != spec["type"]:
+            raise ConfigError(
+                f"{path}.controller",
+                name,
+                f"is a {entry['type']} controller in {str(file)!r}; this entry is a {spec['type']}",
+            )
+        spec["params_from"] = {"file": str(file), "controller": name, "sha256": entry["sha256"]}
+
+
+def load_config(path_or_data: str | Path | dict, base_dir: str | Path | None = None) -> dict:
     """Read and validate a config (a path or already-parsed data); defaults filled in.
 
     One schema serves ``simulate`` and ``tune`` (a config file can be used by both).
+    Relative ``params_from.file`` paths are found from ``base_dir``: by default the config
+    file's folder, or the working directory for parsed data.
     """
     is_path = isinstance(path_or_data, str | Path)
     data = read_yaml(path_or_data) if is_path else path_or_data
+    if base_dir is None:
+        base_dir = Path(path_or_data).parent if is_path else Path.cwd()
     cfg = validate(TUNE_SCHEMA, data)
+    _resolve_params_from(cfg, Path(base_dir))
     _check_faults(cfg)
     _check_tuning(cfg)
     _check_preview_robust(cfg)

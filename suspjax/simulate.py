@@ -19,7 +19,7 @@ from pathlib import Path
 
 from suspjax import _cli
 from suspjax._cli import EXIT_DIVERGED, enable_dtype, prepare_out_dir, run_main
-from suspjax.config import load_config, read_yaml
+from suspjax.config import load_config
 from suspjax.io import save_figure, write_json
 from suspjax.provenance import run_record
 
@@ -69,8 +69,7 @@ def main(argv=None) -> int:
     def body() -> int:
         _cli.apply_retain_memory(args.retain_memory)
         _cli.apply_cpu_threads(args.cpu_threads)
-        data = read_yaml(args.config)
-        cfg = load_config(data)
+        cfg = load_config(args.config)
         enable_dtype(cfg["simulation"]["dtype"])
         # Imports that touch JAX arrays come after the dtype switch.
         from suspjax.evaluate import evaluate_config, metrics_table

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from suspjax import _cli
 from suspjax._cli import EXIT_DIVERGED, enable_dtype, prepare_out_dir, run_main
-from suspjax.config import load_config, read_yaml
+from suspjax.config import load_config
 from suspjax.io import save_figure, write_atomic, write_json
 from suspjax.provenance import run_record
 
@@ -150,14 +150,17 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
         tunable = make_tunable(seed.spec, seed_params, model, free)
         raw0 = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), tunable.raw)
         tunable = tunable._replace(raw=raw0)
+        # A seed loaded with its own vehicle (params_from: a tuned passive's rates) is tuned
+        # from that vehicle, not the configured one.
+        own = vehicle if seed.vehicle is None else seed.vehicle
         if item["robust"]:  # a fresh vehicle per training road (suspjax.robust)
             dist = robust_lib.VehicleDistribution.from_config(tcfg["vehicle_distribution"])
-            loss = robust_lib.make_robust_loss(model, seed.controller, tunable, vehicle, dt, cost)
-            sampler = robust_lib.vehicle_sampler(sample_roads, dist, vehicle, train["batch"])
+            loss = robust_lib.make_robust_loss(model, seed.controller, tunable, own, dt, cost)
+            sampler = robust_lib.vehicle_sampler(sample_roads, dist, own, train["batch"])
         else:
             # The batched core's loss where it has the model and controller (the same cost and
             # gradient, faster: docs/PERFORMANCE.md), else the per-road one.
-            loss = make_tuning_loss(cfg, model, seed, tunable, vehicle, dt, cost, use_fast=True)
+            loss = make_tuning_loss(cfg, model, seed, tunable, own, dt, cost, use_fast=True)
             sampler = sample_roads
         result = tune(
             tunable,
@@ -167,7 +170,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
             # Every tuned controller trains on the same road stream, so that two of them
             # (robust vs nominal, with and without preview) differ only in what they are.
             key=jax.random.fold_in(key, 0),
-            vehicle=vehicle,
+            vehicle=own,
             out_dir=ckpt_dir,
             label=name,
             checkpoint_every=tcfg["checkpoint_every"],
@@ -178,7 +181,9 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
             return 130
         histories[name] = result.history
         write_atomic(out / "history.csv", _history_csv(histories))
-        tuned_vehicle = result.vehicle if seed.spec["type"] in ("passive", "skyhook") else None
+        tuned_vehicle = (
+            result.vehicle if seed.spec["type"] in ("passive", "skyhook") else seed.vehicle
+        )
         tuned.append(
             BuiltController(name, seed.controller, result.params, seed.spec, tuned_vehicle)
         )
@@ -232,23 +237,12 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     return EXIT_DIVERGED if evaluation.divergences else 0
 
 
-def _tree_json(value):
-    import numpy as np
-
-    if dataclasses.is_dataclass(value):
-        return {f.name: _tree_json(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if hasattr(value, "_asdict"):
-        return {k: _tree_json(v) for k, v in value._asdict().items()}
-    if isinstance(value, tuple | list):
-        return [_tree_json(v) for v in value]
-    arr = np.asarray(value)
-    return arr.tolist() if arr.ndim else float(arr)
-
-
 def _params_json(controllers, tuned_info, vehicle) -> dict:
+    from suspjax import params_file
+
     out = {}
     for built in controllers:
-        entry = {"type": built.spec["type"], "params": _tree_json(built.params)}
+        entry = {"type": built.spec["type"], "params": params_file.to_json(built.params)}
         if built.name in tuned_info:
             entry.update(tuned_info[built.name])
         if built.vehicle is not None:
@@ -268,7 +262,7 @@ def main(argv=None) -> int:
     def body() -> int:
         _cli.apply_retain_memory(args.retain_memory)
         _cli.apply_cpu_threads(args.cpu_threads)
-        cfg = load_config(read_yaml(args.config))
+        cfg = load_config(args.config)
         enable_dtype(cfg["simulation"]["dtype"])
         out = prepare_out_dir(args.out if args.out else Path("out") / Path(args.config).stem)
         return run(cfg, out, resume=args.resume)

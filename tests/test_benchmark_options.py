@@ -322,8 +322,13 @@ def test_the_batch_reader_reads_at_10x_only_seeds_whose_budget_got_there(batches
 def test_the_basins_reader_reads_a_hand_off_run_and_refuses_other_folders(tmp_path):
     run = BENCHMARKS / "results" / "run35" / "handoff_seed1_batch8"
     script = str(BENCHMARKS / "basins_read.py")  # (with JAX: it rebuilds the parameters)
+    saved = tmp_path / "params.json"
+    tuned = BENCHMARKS / "results" / "run36" / "tune"  # a tune run's folder: its FLCs' sets
     out = subprocess.run(
-        [sys.executable, script, str(run)], capture_output=True, text=True, timeout=120
+        [sys.executable, script, str(run), str(tuned), "--params-json", str(saved)],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert out.returncode == 0, out.stderr[-2000:]
     rows = {line.split(" | ")[0][2:]: line for line in out.stdout.splitlines()}
@@ -334,6 +339,46 @@ def test_the_basins_reader_reads_a_hand_off_run_and_refuses_other_folders(tmp_pa
     after = "gradient tuner from CMA-ES's mean after"
     assert rows[f"{after} 9000 simulations"].endswith("| 1.2 | 10136 | 25800 |")
     assert rows[f"{after} 12000 simulations"].endswith("| 1.4 | 13472 | – |")
+    # run 36's tune from CMA-ES's end: the deflection's five sets, the middle one narrow
+    assert rows["flc_cmaes_tuned"] == (
+        "| flc_cmaes_tuned | 2.4401 | 90 | plateau | 165.8, 32.8, 1.7, 192.0, 2.8 |"
+    )
+    # --params-json: every row's FLC, loadable by a config entry's params_from: the thesis
+    # seed's row is the preset (through the Tunable and back), CMA-ES's end is not
+    import json
+
+    import jax
+    import numpy as np
+
+    from suspjax.build import build_all
+    from suspjax.config import load_config
+    from suspjax.controllers import fuzzy
+    from suspjax.params_file import to_json
+
+    entries = json.loads(saved.read_text())
+    basins = json.loads((run / "basins.json").read_text())["controllers"]
+    assert len(entries) == sum("raw" in r for r in basins) >= 3
+    seed, cma = "handoff_seed1_batch8/thesis_seed", "handoff_seed1_batch8/cma_es_seed_1_8_roads"
+    assert entries[seed]["heldout_cost"] == pytest.approx(2.6101, abs=1e-4)
+    cfg = {
+        "model": {"type": "front_axle"},
+        "simulation": {"duration": 0.1},
+        "scenarios": [{"name": "s", "road": {"type": "step", "start": 0.02}}],
+        "controllers": [
+            {"name": name, "type": "fuzzy", "params_from": {"file": str(saved), "controller": name}}
+            for name in (seed, cma)
+        ],
+    }
+    loaded = build_all(load_config(cfg))[3]
+    preset = jax.tree_util.tree_leaves(fuzzy.thesis_params("thesis"))
+    for built, close_to_preset in zip(loaded, (True, False), strict=True):
+        leaves = jax.tree_util.tree_leaves(built.params)
+        assert to_json(built.params) == entries[built.name]["params"]  # float32, exactly
+        near = all(
+            np.allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6)
+            for a, b in zip(leaves, preset, strict=True)
+        )
+        assert near == close_to_preset, built.name
     out = _run("basins_read.py", str(tmp_path))  # refused before any import
     assert out.returncode == 1 and "give folders that hold basins.json" in out.stderr
     assert "blocked by the test" not in out.stderr

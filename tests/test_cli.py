@@ -92,6 +92,22 @@ DIVERGENT = {
 
 TOO_LARGE_DT = 0.05  # s: the front axle's wheel hop needs dt <= ~0.04 s for RK4
 
+#: The uninterrupted tune's two tuned controllers loaded from its params.json (a path
+#: relative to the config file), scored again, and the passive one tuned one step further.
+RETUNE = {
+    **BASE,
+    "controllers": [
+        *BASE["controllers"],
+        {"name": "flc_tuned", "type": "fuzzy", "params_from": {"file": "tune/params.json"}},
+        {"name": "passive_tuned", "type": "passive", "params_from": {"file": "tune/params.json"}},
+    ],
+    "tuning": {
+        **BASE["tuning"],
+        "tune": [{"controller": "passive_tuned", "name": "passive_more"}],
+        "optimiser": {"steps": 1},
+    },
+}
+
 
 class Job:
     """One ``python -m`` run, its output in files (no pipe can fill up and block it)."""
@@ -150,6 +166,7 @@ def runs(tmp_path_factory):
     too_large = _write(
         base / "too_large.yaml", {**BASE, "simulation": {"dt": TOO_LARGE_DT, "duration": 1.0}}
     )
+    retune = _write(base / "retune.yaml", RETUNE)
 
     def start(name, module, cfg, out, *extra, cache=True):
         jobs[name] = Job(base, name, module, cfg, out, *extra, env=env if cache else uncached)
@@ -178,11 +195,12 @@ def runs(tmp_path_factory):
             start("resumed", "suspjax.tune", config, base / "resumed", "--resume")
             # The same config and seed again, from scratch: determinism.
             start("again", "suspjax.tune", config, base / "again")
+            start("retune", "suspjax.tune", retune, base / "retune")
         if "divergent" not in jobs and jobs["simulate"].proc.poll() is not None:
             # (Nothing to share with the others: no cache, no stray cache warnings.)
             start("divergent", "suspjax.simulate", divergent, base / "divergent", cache=False)
             start("too_large", "suspjax.simulate", too_large, base / "too_large", cache=False)
-        if len(jobs) == 7 and all(j.proc.poll() is not None for j in jobs.values()):
+        if len(jobs) == 8 and all(j.proc.poll() is not None for j in jobs.values()):
             break
         time.sleep(0.02)
     for job in jobs.values():
@@ -487,6 +505,42 @@ def test_same_config_and_seed_give_the_same_results(runs):
 
 
 # ----------------------------------------------------------------------------- divergence
+
+
+def test_tuned_controllers_loaded_from_params_json_score_and_tune_on(runs):
+    """``params_from``: the tune's own tuned controllers, loaded from its params.json, score
+    exactly as they did in that run, and a tune from the loaded passive suspension starts
+    at its rates (one adam step moves each log-rate by at most the learning rate), not at
+    the configured vehicle's."""
+    job, tune = runs["retune"], runs["tune"]
+    assert job.rc == 0, job.describe()
+    got = json.loads((job.out / "metrics.json").read_text())
+    want = json.loads((tune.out / "metrics.json").read_text())
+    for name in TUNED:
+        assert got[name] == want[name], name
+    saved = json.loads((tune.out / "params.json").read_text())
+    params = json.loads((job.out / "params.json").read_text())
+    assert params["passive_more"]["seed"] == "passive_tuned"
+    lr = 0.05  # the schema's default learning rate, constant
+    loaded, more = saved["passive_tuned"]["vehicle"], params["passive_more"]["vehicle"]
+    configured = front_axle().default_params()
+    assert (
+        set(loaded)
+        == set(more)
+        == {
+            "spring_stiffness_left",
+            "spring_stiffness_right",
+            "damping_left",
+            "damping_right",
+        }
+    )
+    # The first tune moved the rates further than one step can (else this tells nothing).
+    assert max(abs(math.log(v / getattr(configured, k))) for k, v in loaded.items()) > 2 * lr
+    for key, value in more.items():
+        assert abs(math.log(value / loaded[key])) <= lr * (1 + 1e-4), key
+    recorded = json.loads((job.out / "config.json").read_text())["controllers"][3]
+    assert recorded["params_from"]["file"] == str((tune.out / "params.json").resolve())
+    assert len(recorded["params_from"]["sha256"]) == 64
 
 
 def test_divergent_simulate_exits_3_and_says_so(runs):
