@@ -2,6 +2,7 @@
 
 import copy
 import importlib
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -94,6 +95,12 @@ BAD = [
         "controllers[10].kp_max",
         ">= kp_min",
     ),
+    (
+        ("controllers", 2, "params_from"),
+        {"file": "no_such_params.json"},
+        "controllers[2].params_from.file",
+        "cannot be read",
+    ),
     # tuning
     (("tuning", "tune", 0, "controller"), "flcc", "tuning.tune[0].controller", "'flc'"),
     (("tuning", "tune", 0, "free"), ["centers"], "tuning.tune[0].free[0]", "centres"),
@@ -167,6 +174,40 @@ def test_entry_points_exit_2_naming_the_key(path, value, key, allowed, tmp_path,
         assert err.startswith(f"config error: {key}:"), err
         assert allowed in err, err
         assert not (tmp_path / command / "metrics.json").exists()
+
+
+def test_entry_points_exit_2_on_a_params_file_that_does_not_fit(tmp_path, capsys):
+    """A params.json entry refused when the controller is built (here a fuzzy entry saved
+    without a preview, loaded into one with): exit 2 and one line naming the key, from
+    both entry points, before anything is written."""
+    from suspjax.controllers import fuzzy
+    from suspjax.params_file import to_json
+
+    saved = {"flc": {"type": "fuzzy", "params": to_json(fuzzy.thesis_params("thesis"))}}
+    (tmp_path / "params.json").write_text(json.dumps(saved))
+    cfg = {
+        "model": {"type": "front_axle"},
+        "simulation": {"duration": 0.1},
+        "scenarios": [{"name": "s", "road": {"type": "step", "start": 0.02}}],
+        "controllers": [
+            {
+                "name": "flc",
+                "type": "fuzzy",
+                "preview": {"horizon": 0.02, "step": 0.01},
+                "params_from": {"file": "params.json"},  # beside the config
+            }
+        ],
+    }
+    config = tmp_path / "cfg.yaml"
+    config.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    for command in ("simulate", "tune"):
+        code = _main(command)([str(config), "--out", str(tmp_path / command)])
+        err = capsys.readouterr().err.strip()
+        assert code == 2, (command, err)
+        assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+        assert err.startswith("config error: controllers[0].params_from:"), err
+        assert "this controller's has ['base', 'gains']" in err, err
+        assert not (tmp_path / command / "config.json").exists()
 
 
 def test_out_folder_that_cannot_be_written_is_refused(tmp_path, capsys):
