@@ -96,9 +96,8 @@ import numpy as np  # noqa: E402
 from _cma import cma_run, heldout_scorer, population_cost_fn, with_train_batch  # noqa: E402
 from _common import machine, table, write_json  # noqa: E402
 from jax.flatten_util import ravel_pytree  # noqa: E402
-from tuning import setup_config, tuning_loss  # noqa: E402
+from tuning import road_costs, setup_config, tuning_loss  # noqa: E402
 
-from suspjax import fast  # noqa: E402
 from suspjax.parameterise import FAMILY_GROUPS  # noqa: E402
 from suspjax.tuning import tune  # noqa: E402
 
@@ -112,18 +111,7 @@ def fresh_cost_fn(s):
     )
 
     def costs(raw, roads):
-        params = s["tunable"].to_params(raw, s["vehicle"])[1]
-        result = fast.simulate(
-            s["fmodel"],
-            s["vehicle"],
-            fast.fuzzy_controller(),
-            params,
-            roads,
-            s["dt"],
-            metrics=False,
-            cost=s["cost"],
-        )
-        return result.cost["total"]
+        return road_costs(s, s["tunable"].to_params(raw, s["vehicle"])[1], roads)
 
     one_batch = jax.jit(costs)  # compiled once, for a batch of 16 roads
     batches = roads.reshape(FRESH_BATCHES, -1, *roads.shape[1:])

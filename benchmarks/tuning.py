@@ -93,19 +93,25 @@ def tuning_loss(s, use_fast: bool = True):
     )
 
 
-def heldout_total(s, params):
-    """The mean cost of ``params`` on the config's held-out roads (a JAX scalar: jit-able)."""
+def road_costs(s, params, roads):
+    """Each road's tuning cost for the config's FLC with ``params`` (a JAX array, jit-able;
+    the batched core, as the tuner's loss)."""
     result = fast.simulate(
         s["fmodel"],
         s["vehicle"],
         fast.fuzzy_controller(),
         params,
-        s["heldout"],
+        roads,
         s["dt"],
         metrics=False,
         cost=s["cost"],
     )
-    return jnp.mean(result.cost["total"])
+    return result.cost["total"]
+
+
+def heldout_total(s, params):
+    """The mean cost of ``params`` on the config's held-out roads (a JAX scalar: jit-able)."""
+    return jnp.mean(road_costs(s, params, s["heldout"]))
 
 
 def heldout_cost(s, params):

@@ -52,7 +52,9 @@ def common():
     return module
 
 
-@pytest.mark.parametrize("script", ["gradient.py", "closed_loop.py", "gradient_scaling.py"])
+@pytest.mark.parametrize(
+    "script", ["gradient.py", "closed_loop.py", "gradient_scaling.py", "fresh_roads.py"]
+)
 def test_a_mistyped_option_is_refused_by_name(script):
     out = _run(script, "--cpu-threads", "1", "--retain-memroy")
     assert out.returncode == 2, out.stderr[-2000:]
@@ -97,7 +99,15 @@ ACCEPTED = [
     ("gradient_scaling.py", "--quick", "--devices", "2", "--worker"),
     ("tuning_compile.py", "--quick", "--cpu-threads", "1", "--worker"),
     ("tuning_compile.py", "--rounds", "2", "--xla-flags", "--xla_cpu_x=true", "--worker"),
+    ("fresh_roads.py", "results/run36/tune", "--against", "flc_cmaes", "--fresh-batches", "2"),
+    ("narrow_seeds.py", "/tmp/narrow_seeds_not_written.json"),
 ]
+
+
+def test_fresh_roads_refuses_a_folder_without_a_tune_run(tmp_path):
+    out = _run("fresh_roads.py", str(tmp_path), "--fresh-batches", "2")
+    assert out.returncode == 1 and "give one folder that holds a tune run" in out.stderr
+    assert "blocked by the test" not in out.stderr  # refused before JAX
 
 
 @pytest.mark.parametrize("invocation", ACCEPTED, ids=lambda inv: " ".join(inv))
