@@ -7,7 +7,8 @@ fresh roads (``fold_in(PRNGKey(777), i)`` through the config's training-road sam
 neither tuner trained on), with each one's mean cost minus ``--against``'s (default
 ``flc_tuned``) on the same roads and that paired difference's standard error. The same
 test basins.py applies to say whether an end is in the lower region (0.010 or more below
-the config's tuned FLC). Prints the table and writes ``fresh_roads.json``.
+the config's tuned FLC). Prints the table and writes ``fresh_roads.json`` (in
+benchmarks/results/, or ``SUSPJAX_BENCHMARK_RESULTS``: run 36 set it to the run's folder).
 
     python benchmarks/fresh_roads.py DIR [--against NAME] [--fresh-batches N]
 """
