@@ -76,8 +76,6 @@ if HANDOFF and not 0 < HANDOFF[0] <= HANDOFF[-1] < CMA_BUDGET:
         f"--handoff {','.join(map(str, HANDOFF))}: allowed are simulation counts > 0 and "
         f"below --cma-budget ({CMA_BUDGET})"
     )
-#: Where the fresh roads come from: a root key neither tuner draws from.
-FRESH_KEY = 777
 #: The raw groups that the start "the seed with CMA-ES's scalings and gain" takes from
 #: CMA-ES's mean (the others are the thesis seed's).
 SCALES = ("input_scaling", "output_gain")
@@ -96,7 +94,7 @@ import numpy as np  # noqa: E402
 from _cma import cma_run, heldout_scorer, population_cost_fn, with_train_batch  # noqa: E402
 from _common import machine, table, write_json  # noqa: E402
 from jax.flatten_util import ravel_pytree  # noqa: E402
-from tuning import road_costs, setup_config, tuning_loss  # noqa: E402
+from tuning import FRESH_KEY, fresh_road_batches, road_costs, setup_config, tuning_loss  # noqa: E402
 
 from suspjax.parameterise import FAMILY_GROUPS  # noqa: E402
 from suspjax.tuning import tune  # noqa: E402
@@ -105,16 +103,12 @@ from suspjax.tuning import tune  # noqa: E402
 def fresh_cost_fn(s):
     """``(raw, first) -> (roads,)`` costs on the fresh roads (FRESH_BATCHES × the config's
     16 × 3 s; the first ``first`` batches of them)."""
-    base = jax.random.PRNGKey(FRESH_KEY)
-    roads = jnp.concatenate(
-        [s["setup"].sample_roads(jax.random.fold_in(base, i)) for i in range(FRESH_BATCHES)]
-    )
 
     def costs(raw, roads):
         return road_costs(s, s["tunable"].to_params(raw, s["vehicle"])[1], roads)
 
     one_batch = jax.jit(costs)  # compiled once, for a batch of 16 roads
-    batches = roads.reshape(FRESH_BATCHES, -1, *roads.shape[1:])
+    batches = fresh_road_batches(s, FRESH_BATCHES)
 
     def fresh(raw, first: int = FRESH_BATCHES):  # the first ``first`` batches only
         return np.concatenate([np.asarray(one_batch(raw, b)) for b in batches[:first]])

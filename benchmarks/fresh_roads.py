@@ -31,11 +31,6 @@ _folder = {i for i, a in enumerate(ARGS) if i not in _valued and not a.startswit
 OPTS = setup([a for i, a in enumerate(ARGS) if i not in _folder], doc=__doc__, options=OPTIONS)
 AGAINST = ARGS[ARGS.index("--against") + 1] if "--against" in ARGS else "flc_tuned"
 FRESH_BATCHES = int_option(ARGS, "--fresh-batches") or 32
-#: basins.py's fresh roads' root key.
-FRESH_KEY = 777
-#: An FLC entry's keys that set only its parameters (and its name): entries that differ in
-#: nothing else close the loop as the config's "flc" does.
-PARAMETER_KEYS = ("name", "preset", "output_gain", "input_scaling", "params_from")
 DIRS = [Path(ARGS[i]) for i in sorted(_folder)]
 if len(DIRS) != 1 or not all((DIRS[0] / f).is_file() for f in ("params.json", "config.json")):
     raise SystemExit(
@@ -47,8 +42,9 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from _common import machine, table, write_json  # noqa: E402
-from tuning import road_costs, setup_config  # noqa: E402
+from tuning import FRESH_KEY, fresh_road_batches, road_costs, setup_config  # noqa: E402
 
+from suspjax.build import construction  # noqa: E402
 from suspjax.params_file import params_like  # noqa: E402
 
 
@@ -59,20 +55,17 @@ def main():
     if run_cfg["model"] != json.loads(json.dumps(s["cfg"]["model"])):
         raise SystemExit(f"{RUN}: another model than configs/front_axle.yaml's")
     specs = {c["name"]: c for c in run_cfg["controllers"]}
-    plain = specs["flc"]
-    # the FLCs closed as the config's "flc" is (its inputs, no fault, no preview); a tuned
-    # one by its seed's entry
+    # the FLCs built as the config's "flc" is, parameters apart (its inputs, no fault, no
+    # preview: suspjax.build.construction); a tuned one by its seed's entry
+    plain = construction(specs["flc"])
     names = [
         n
         for n, e in saved.items()
-        if e["type"] == "fuzzy"
-        and {k: v for k, v in specs[e.get("seed", n)].items() if k not in PARAMETER_KEYS}
-        == {k: v for k, v in plain.items() if k not in PARAMETER_KEYS}
+        if e["type"] == "fuzzy" and construction(specs[e.get("seed", n)]) == plain
     ]
     if AGAINST not in names:
         raise SystemExit(f"--against {AGAINST!r}: not a plain FLC of {RUN}; it has {names}")
-    base = jax.random.PRNGKey(FRESH_KEY)
-    roads = [s["setup"].sample_roads(jax.random.fold_in(base, i)) for i in range(FRESH_BATCHES)]
+    roads = fresh_road_batches(s, FRESH_BATCHES)
 
     @jax.jit  # one program for a batch of 16 roads, every controller
     def costs(params, roads):

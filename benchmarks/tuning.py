@@ -109,6 +109,18 @@ def road_costs(s, params, roads):
     return result.cost["total"]
 
 
+#: The root key of the fresh roads that basins.py and fresh_roads.py score on (neither
+#: tuner draws from it).
+FRESH_KEY = 777
+
+
+def fresh_road_batches(s, n_batches: int) -> list:
+    """``n_batches`` batches of the config's training-like roads (16 × 3 s each), the
+    ``i``-th from ``fold_in(PRNGKey(FRESH_KEY), i)``."""
+    base = jax.random.PRNGKey(FRESH_KEY)
+    return [s["setup"].sample_roads(jax.random.fold_in(base, i)) for i in range(n_batches)]
+
+
 def heldout_total(s, params):
     """The mean cost of ``params`` on the config's held-out roads (a JAX scalar: jit-able)."""
     return jnp.mean(road_costs(s, params, s["heldout"]))

@@ -216,6 +216,7 @@ def _saved_params(spec: dict, template, model: Model, vehicle, dt: float, path: 
     :func:`suspjax.config.load_config`), fitted to ``template``, the params it builds; a
     loaded vehicle (a tuned passive's or skyhook's rates) must pass the time-step check."""
     from suspjax import params_file
+    from suspjax.parameterise import VEHICLE_RATE_FAMILIES
 
     given = spec["params_from"]
     where = f"{path}.params_from" if path else "params_from"
@@ -226,7 +227,7 @@ def _saved_params(spec: dict, template, model: Model, vehicle, dt: float, path: 
         base = params.base if isinstance(params, preview_lib.PreviewParams) else params
         params_file.check_values(spec["type"], base)
         unchanged = changed is None or changed == {}
-        if not unchanged and spec["type"] not in ("passive", "skyhook"):
+        if not unchanged and spec["type"] not in VEHICLE_RATE_FAMILIES:
             raise ValueError(
                 f"vehicle holds {changed!r}; only a passive or skyhook entry carries vehicle rates"
             )

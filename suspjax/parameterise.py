@@ -81,7 +81,13 @@ def _softplus_inv(y):
     return jnp.log(jnp.expm1(y))
 
 
-def _vehicle_rates(vehicle) -> tuple[list[str], list[str]]:
+#: The families whose tuning moves the vehicle's spring and damper rates (their tuned
+#: controllers carry a vehicle of their own).
+VEHICLE_RATE_FAMILIES = ("passive", "skyhook")
+
+
+def vehicle_rates(vehicle) -> tuple[list[str], list[str]]:
+    """The names of ``vehicle``'s spring rates and of its damper rates (every corner)."""
     names = [f.name for f in dataclasses.fields(vehicle)]
     springs = [n for n in names if n.startswith("spring_stiffness")]
     dampers = [n for n in names if n.startswith("damping")]
@@ -90,7 +96,7 @@ def _vehicle_rates(vehicle) -> tuple[list[str], list[str]]:
 
 def _scale_vehicle(vehicle, raw):
     """Scale every spring (damper) rate by ``exp(raw[...])``: left and right together."""
-    springs, dampers = _vehicle_rates(vehicle)
+    springs, dampers = vehicle_rates(vehicle)
     changes = {}
     if "spring_stiffness" in raw:
         changes.update({n: getattr(vehicle, n) * jnp.exp(raw["spring_stiffness"]) for n in springs})

@@ -189,18 +189,15 @@ def check_values(kind: str, params: Any, where: str = "params") -> None:
                 raise ValueError(f"{where}.{lo}, {hi} are not 0 <= {lo} <= {hi}: {a}, {b}")
 
 
-#: The vehicle parameters a params.json entry may change: the spring and damper rates
-#: that a tuned passive suspension or skyhook moves (suspjax.parameterise).
-RATE_PREFIXES = ("spring_stiffness", "damping")
-
-
 def vehicle_like(vehicle: Any, data: Any, where: str = "vehicle") -> Any:
     """``vehicle`` with the spring and damper rates in ``data`` (a mapping of its field
     names to numbers > 0, what ``params.json`` keeps of a tuned passive suspension or
     skyhook) replaced; any other vehicle parameter is refused."""
+    from suspjax.parameterise import vehicle_rates
+
     if not isinstance(data, dict):
         raise ValueError(f"{where} is not a mapping of vehicle parameters: {data!r}")
-    rates = {f.name for f in dataclasses.fields(vehicle) if f.name.startswith(RATE_PREFIXES)}
+    rates = {name for names in vehicle_rates(vehicle) for name in names}
     unknown = sorted(set(data) - rates)
     if unknown:
         raise ValueError(
@@ -221,7 +218,6 @@ def vehicle_like(vehicle: Any, data: Any, where: str = "vehicle") -> Any:
 
 
 __all__ = [
-    "RATE_PREFIXES",
     "check_values",
     "file_digest",
     "params_like",

@@ -112,7 +112,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     from suspjax import robust as robust_lib
     from suspjax.build import BuiltController, build_all
     from suspjax.evaluate import evaluate
-    from suspjax.parameterise import family_groups, make_tunable
+    from suspjax.parameterise import VEHICLE_RATE_FAMILIES, family_groups, make_tunable
     from suspjax.report import write_report
     from suspjax.tune_setup import make_tuning_loss, tuning_setup
     from suspjax.tuning import tune
@@ -182,7 +182,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
         histories[name] = result.history
         write_atomic(out / "history.csv", _history_csv(histories))
         tuned_vehicle = (
-            result.vehicle if seed.spec["type"] in ("passive", "skyhook") else seed.vehicle
+            result.vehicle if seed.spec["type"] in VEHICLE_RATE_FAMILIES else seed.vehicle
         )
         tuned.append(
             BuiltController(name, seed.controller, result.params, seed.spec, tuned_vehicle)
