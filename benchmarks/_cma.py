@@ -1,7 +1,8 @@
 """CMA-ES on configs/front_axle.yaml's FLC, shared by derivative_free.py and basins.py.
 
 CMA-ES (the ``cma`` package) moves the 48 raw parameters of suspjax.parameterise's fuzzy
-parameterisation from the thesis seed, step size 0.3 raw units, its default population
+parameterisation from the config's FLC seed (the thesis preset, or benchmarks/tuning.py's
+``setup_config(seed_from)``), step size 0.3 raw units, its default population
 (15). Each generation's population is simulated in one batched call (suspjax.fast,
 ``batch_params``) on one batch of training roads it shares, drawn from
 ``fold_in(PRNGKey(12345), generation)``; its mean is scored on the config's held-out
@@ -43,12 +44,12 @@ def heldout_scorer(s):
 
 
 def cma_run(s, score, seed: int, target: float, budget: int, score_every: int = 1, keep_at=()):
-    """CMA-ES from the thesis seed for ``budget`` simulations, its mean scored on the
-    held-out roads every ``score_every`` generations (and at the budget's end); where that
-    score first reached ``target``, and the mean it ended with (``final_mean``: the raw
-    parameters, flattened by ``ravel_pytree``). ``keep_at``: simulation counts at which to
-    keep the mean too (``means_at``: ``{n: (simulations, mean)}``, after the first
-    generation that brings the count to ``n`` or more)."""
+    """CMA-ES from the seed FLC (``s["tunable"].raw``) for ``budget`` simulations, its
+    mean scored on the held-out roads every ``score_every`` generations (and at the
+    budget's end); where that score first reached ``target``, and the mean it ended with
+    (``final_mean``: the raw parameters, flattened by ``ravel_pytree``). ``keep_at``:
+    simulation counts at which to keep the mean too (``means_at``: ``{n: (simulations,
+    mean)}``, after the first generation that brings the count to ``n`` or more)."""
     if split(s["tunable"].raw, s["tunable"].free)[1]:  # CMA-ES moves every raw leaf
         raise SystemExit("CMA-ES: the gradient tuner holds some parameters fixed")
     x0, unravel = ravel_pytree(s["tunable"].raw)

@@ -84,6 +84,23 @@ def against_option(argv) -> str | None:
     return os.path.abspath(value)
 
 
+def seed_from_option(argv) -> tuple[str, str] | None:
+    """``(file, entry)`` after ``--seed-from`` (a params.json, as an absolute path, and the
+    name of one of its entries: the FLC seed that benchmarks/tuning.py's ``setup_config``
+    loads instead of the thesis preset), ``None`` when absent; a missing value or file
+    exits with a message naming the option (the entry is checked when the config loads)."""
+    if "--seed-from" not in argv:
+        return None
+    i = argv.index("--seed-from") + 1
+    file, entry = (argv[i : i + 2] + [None, None])[:2]
+    if file is None or entry is None or entry.startswith("-") or not os.path.isfile(file):
+        raise SystemExit(
+            f"--seed-from: got {argv[i : i + 2]!r}; give a params.json file that exists "
+            "and the name of one of its entries (--seed-from FILE ENTRY)"
+        )
+    return os.path.abspath(file), entry
+
+
 def xla_flags_option(argv) -> list[str]:
     """The extra ``XLA_FLAGS`` settings after ``--xla-flags`` (``";"``-separated, one per
     variant), ``[]`` when absent; a missing value exits with a message naming the option."""

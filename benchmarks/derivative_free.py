@@ -2,7 +2,8 @@
 the gradient tuner reaches, over several of its seeds.
 
 Both tuners work on configs/front_axle.yaml's FLC (the 48 raw parameters of
-suspjax.parameterise's fuzzy parameterisation, from the thesis seed) against the same cost,
+suspjax.parameterise's fuzzy parameterisation, from the thesis seed or ``--seed-from``'s)
+against the same cost,
 each on a fresh batch of 16 training roads × 3 s per step or generation (``--train-batch N``:
 N roads for both; the cost and its references stay the config's), and both have their
 current parameters scored on the held-out roads (the config's ``iso_c_heldout``, 8 × 5 s;
@@ -55,12 +56,19 @@ save only the gradient tuner's streams (CMA-ES is deterministic:
 ``derivative_free_batches.py`` reads such a run against another run's CMA-ES seeds at any
 batch, so a second gradient optimiser needs no CMA-ES rerun).
 
+``--seed-from FILE ENTRY``: both tuners start from ``ENTRY`` of the params.json ``FILE``
+instead of the thesis preset (the config's ``flc`` loaded by ``params_from``: its raw
+parameters in the loaded seed's own units, as ``python -m suspjax.tune`` tunes it; CMA-ES's
+step size and population as above), e.g. run 36's narrow-set seeds
+(benchmarks/narrow_seeds.py). The JSON records the entry and the file's SHA-256
+(``options.seed_from``); derivative_free_batches.py pairs only runs from one seed.
+
 A run pairs the two tuners at one batch; ``benchmarks/derivative_free_batches.py`` reads
 saved runs at several batches against each other (each tuner at the batch that suits it).
 
     python benchmarks/derivative_free.py [--quick] [--seeds 1,2,3] [--score-every N]
         [--tuner-streams N] [--train-batch N] [--cma-budget N] [--lbfgs [--lbfgs-warmup W]]
-        [--no-cma] [--flag]
+        [--no-cma] [--seed-from FILE ENTRY] [--flag]
 """
 
 from __future__ import annotations
@@ -68,7 +76,7 @@ from __future__ import annotations
 import sys
 import time
 
-from _common import int_list_option, int_option, setup  # noqa: I001
+from _common import int_list_option, int_option, seed_from_option, setup  # noqa: I001
 
 OPTS = setup(
     sys.argv[1:],
@@ -82,6 +90,7 @@ OPTS = setup(
         "--lbfgs": 0,
         "--lbfgs-warmup": 1,
         "--no-cma": 0,
+        "--seed-from": 2,
     },
 )
 
@@ -104,6 +113,8 @@ LBFGS_WARMUP = int_option(sys.argv[1:], "--lbfgs-warmup", minimum=0) or 0
 if LBFGS_WARMUP and not USE_LBFGS:
     raise SystemExit(f"--lbfgs-warmup {LBFGS_WARMUP}: only with --lbfgs")
 NO_CMA = "--no-cma" in sys.argv[1:]
+#: ``(file, entry)``: both tuners start from this FLC seed instead of the thesis preset.
+SEED_FROM = seed_from_option(sys.argv[1:])
 
 import cma  # noqa: E402
 import jax  # noqa: E402
@@ -133,6 +144,13 @@ def run_options(s, cma: bool) -> dict:
         "cma_budget": CMA_BUDGET,
         "gradient_optimiser": optimiser_label(s["opt"]),
         "cma": cma,
+        # the seed both tuners start from: the loaded entry and its file's SHA-256
+        # (derivative_free_batches.py pairs only runs from one seed); None: the thesis preset
+        "seed_from": (
+            f"{s['seed_from']['controller']} ({s['seed_from']['sha256']})"
+            if s["seed_from"]
+            else None
+        ),
     }
 
 
@@ -260,7 +278,7 @@ def stream_summary(seed_cost: float, grad: dict, rows: list[dict]) -> dict:
 
 
 def main():
-    s = setup_config()
+    s = setup_config(SEED_FROM)
     s["batch"] = TRAIN_BATCH or s["train"]["batch"]
     if TRAIN_BATCH:  # both tuners' training batch; the cost and its references stay the config's
         s = with_train_batch(s, TRAIN_BATCH)
@@ -268,7 +286,7 @@ def main():
         s["opt"] = lbfgs_spec(s["opt"], LBFGS_WARMUP)
     s["population_cost"] = population_cost_fn(s)
     score = heldout_scorer(s)
-    seed_cost = score(s["tunable"].raw)  # the thesis FLC's, where both tuners start
+    seed_cost = score(s["tunable"].raw)  # the seed FLC's, where both tuners start
     replay = replay_step(s)
     grads = [gradient_run(s, score, replay, stream) for stream in range(TUNER_STREAMS)]
     for g in grads:
@@ -299,6 +317,7 @@ def main():
     payload = {
         "machine": machine(),
         "options": run_options(s, cma=True),
+        "seed_from": s["seed_from"],  # the loaded seed's file, entry, SHA-256; None: thesis
         "optimiser": f"CMA-ES (cma {cma.__version__})",
         "popsize": rows[0]["popsize"],
         "dimension": rows[0]["dimension"],
@@ -405,6 +424,7 @@ def gradient_only(s, seed_cost: float, grads: list[dict]) -> None:
     payload = {
         "machine": machine(),
         "options": run_options(s, cma=False),
+        "seed_from": s["seed_from"],  # the loaded seed's file, entry, SHA-256; None: thesis
         "seed_heldout_cost": seed_cost,
         "target_heldout_cost": grads[0]["heldout_cost"],
         "gradient": grads[0],

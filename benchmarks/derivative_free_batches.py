@@ -148,10 +148,12 @@ def check_comparable(runs: list[dict]) -> None:
         raise SystemExit("no run has CMA-ES seeds (all --no-cma): give one that has")
     if len(set(batches)) != len(batches):
         raise SystemExit(f"two CMA-ES runs at the same batch ({sorted(batches)}): give one of each")
-    for key, default in (("score_every", 1), ("quick", False)):
+    for key, default in (("score_every", 1), ("quick", False), ("seed_from", None)):
         values = {r["options"].get(key, default) for r in runs}
         if len(values) != 1:
-            raise SystemExit(f"the runs differ in {key} ({sorted(values)}): rerun them alike")
+            raise SystemExit(
+                f"the runs differ in {key} ({sorted(values, key=str)}): rerun them alike"
+            )
     if len({r.get("at_multiple", 10) for r in runs}) != 1:
         raise SystemExit("the runs read CMA-ES at different multiples (at_multiple)")
     seed_costs = {round(r["seed_heldout_cost"], 6) for r in runs}

@@ -44,16 +44,30 @@ from _common import ROOT, machine, table, write_json  # noqa: E402
 from suspjax import fast  # noqa: E402
 from suspjax import roads as road_lib  # noqa: E402
 from suspjax.build import build_all  # noqa: E402
-from suspjax.config import load_config, read_yaml  # noqa: E402
+from suspjax.config import ConfigError, load_config, read_yaml  # noqa: E402
 from suspjax.parameterise import family_groups, make_tunable  # noqa: E402
 from suspjax.tune_setup import make_tuning_loss, road_sampler, tuning_setup  # noqa: E402
 from suspjax.tuning import OptimiserSpec, tune  # noqa: E402
 
 
-def setup_config():
-    """configs/front_axle.yaml set up by suspjax.tune_setup, as ``python -m suspjax.tune`` does."""
-    cfg = load_config(read_yaml(ROOT / "configs" / "front_axle.yaml"))
-    model, vehicle, scenarios, controllers = build_all(cfg)
+def setup_config(seed_from: tuple[str, str] | None = None):
+    """configs/front_axle.yaml set up by suspjax.tune_setup, as ``python -m suspjax.tune`` does.
+
+    ``seed_from``: ``(file, entry)``, the FLC seed (the config's ``flc``, the thesis preset)
+    loaded instead from ``entry`` of a params.json (``params_from``; e.g. run 36's
+    narrow-set seeds from benchmarks/narrow_seeds.py). The tunable's units are then the
+    loaded seed's own, as ``python -m suspjax.tune`` gives a loaded seed. A file or entry
+    that does not fit exits with the config's message."""
+    data = read_yaml(ROOT / "configs" / "front_axle.yaml")
+    if seed_from is not None:
+        file, entry = seed_from
+        flc = {"name": "flc", "type": "fuzzy", "params_from": {"file": file, "controller": entry}}
+        data["controllers"] = [flc if c["name"] == "flc" else c for c in data["controllers"]]
+    try:  # the entry is checked when the config loads, its values when it is built
+        cfg = load_config(data)
+        model, vehicle, scenarios, controllers = build_all(cfg)
+    except ConfigError as err:  # a bad --seed-from: one line, no traceback
+        raise SystemExit(f"--seed-from: {err}") from None
     setup = tuning_setup(cfg, model, vehicle)
     seed = next(b for b in controllers if b.name == "flc")
     tunable = make_tunable(seed.spec, seed.params, model, family_groups(seed.spec))
@@ -75,6 +89,8 @@ def setup_config():
         seed=seed,
         tunable=tunable,
         heldout=heldout.roads.astype(setup.dtype),
+        # the loaded seed's record (absolute file, entry, SHA-256), None for the thesis preset
+        seed_from=seed.spec["params_from"] if seed_from else None,
     )
 
 

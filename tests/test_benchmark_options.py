@@ -80,6 +80,13 @@ ACCEPTED = [
         "8",
     ),
     ("derivative_free.py", "--quick", "--lbfgs", "--lbfgs-warmup", "10", "--no-cma"),
+    (
+        "derivative_free.py",
+        "--quick",
+        "--seed-from",
+        "results/run36/narrow_sets_seeds.json",
+        "thesis_ze2cm_pb4cm",
+    ),
     ("basins.py", "--quick", "--cma-seed", "3", "--cma-batch", "4", "--cma-budget", "900"),
     ("basins.py", "--starts", "0", "--fresh-batches", "2", "--groups", "--schedules"),
     ("basins.py", "--quick", "--handoff", "900,300"),
@@ -101,6 +108,7 @@ ACCEPTED = [
     ("tuning_compile.py", "--rounds", "2", "--xla-flags", "--xla_cpu_x=true", "--worker"),
     ("fresh_roads.py", "results/run36/tune", "--against", "flc_cmaes", "--fresh-batches", "2"),
     ("narrow_seeds.py", "/tmp/narrow_seeds_not_written.json"),
+    ("narrow_seeds.py", "--pairs", "0.03", "/tmp/narrow_seeds_not_written.json"),
 ]
 
 
@@ -134,6 +142,30 @@ def test_a_handoff_outside_the_cma_budget_is_refused_by_name(argv):
     out = _run("basins.py", *argv)
     assert out.returncode == 1, out.stderr[-2000:]
     assert "allowed are simulation counts > 0 and below --cma-budget" in out.stderr
+    assert "blocked by the test" not in out.stderr  # refused before any import
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--seed-from"],
+        ["--seed-from", "results/run36/narrow_sets_seeds.json"],
+        ["--seed-from", "results/run36/narrow_sets_seeds.json", "--quick"],
+        ["--seed-from", "results/run36/no_such_file.json", "thesis_ze2cm_pb4cm"],
+    ],
+)
+def test_a_bad_seed_from_is_refused_by_name(argv):
+    out = _run("derivative_free.py", *argv)
+    assert out.returncode in (1, 2), out.stderr[-2000:]
+    assert "--seed-from" in out.stderr
+    assert "blocked by the test" not in out.stderr  # refused before any import
+
+
+@pytest.mark.parametrize("value", ["0", "x", "nan", None])
+def test_a_bad_pairs_sigma_is_refused_by_name(value):
+    out = _run("narrow_seeds.py", "--pairs", *([value] if value else []))
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert "--pairs: got" in out.stderr and "give the narrowed sets' sigma" in out.stderr
     assert "blocked by the test" not in out.stderr  # refused before any import
 
 
@@ -296,6 +328,10 @@ def test_the_batch_reader_pairs_runs_across_batches_and_refuses_what_does_not_co
     other = dict(same, train_batch=8, options=dict(same["options"], score_every=5))
     with pytest.raises(SystemExit, match="differ in score_every"):
         batches.cross([batches.load(str(run31)), other])
+    # runs from another seed FLC (derivative_free.py --seed-from) do not pair either
+    other = dict(same, train_batch=8, options=dict(same["options"], seed_from="e (0123)"))
+    with pytest.raises(SystemExit, match="differ in seed_from"):
+        batches.cross([batches.load(str(run31)), other])
 
 
 def test_the_batch_reader_reads_a_gradient_only_run_against_another_runs_cma_es(batches):
@@ -392,3 +428,61 @@ def test_the_basins_reader_reads_a_hand_off_run_and_refuses_other_folders(tmp_pa
     out = _run("basins_read.py", str(tmp_path))  # refused before any import
     assert out.returncode == 1 and "give folders that hold basins.json" in out.stderr
     assert "blocked by the test" not in out.stderr
+
+
+_SEED_FROM_CHECK = """
+import hashlib, json, sys
+sys.argv = [sys.argv[0]]
+sys.path.insert(0, "benchmarks")
+import tuning  # before JAX: its setup sets the environment JAX reads
+import jax, numpy as np
+from suspjax.params_file import to_json
+file = "benchmarks/results/run36/narrow_sets_seeds.json"
+s = tuning.setup_config((file, "thesis_ze2cm_pb4cm"))
+entry = json.load(open(file))["thesis_ze2cm_pb4cm"]["params"]
+tuned = jax.tree_util.tree_leaves(s["tunable"].to_params(s["tunable"].raw, s["vehicle"])[1])
+seed = jax.tree_util.tree_leaves(s["seed"].params)
+print(json.dumps({
+    "seed_from": s["seed_from"],
+    "sha256": hashlib.sha256(open(file, "rb").read()).hexdigest(),
+    # the entry's values in the simulation's float32, exactly
+    "loaded": np.array_equal(
+        np.float32(jax.tree_util.tree_leaves(to_json(s["seed"].params))),
+        np.float32(jax.tree_util.tree_leaves(entry)),
+    ),
+    "through_tunable": max(
+        float(np.max(np.abs(np.asarray(a) - np.asarray(b)) / np.maximum(np.abs(b), 1.0)))
+        for a, b in zip(tuned, seed)
+    ),
+    "thesis": tuning.setup_config()["seed_from"],
+}))
+try:
+    tuning.setup_config((file, "no_such_entry"))
+except SystemExit as err:
+    print(err)
+"""
+
+
+def test_benchmarks_load_the_seed_flc_from_a_params_json():
+    """derivative_free.py --seed-from: benchmarks/tuning.py's setup_config builds the config's
+    FLC seed from a params.json entry (params_from) and records which; a bad entry exits
+    with the config's message, naming the option."""
+    import json
+
+    out = subprocess.run(
+        [sys.executable, "-c", _SEED_FROM_CHECK],
+        capture_output=True,
+        text=True,
+        cwd=BENCHMARKS.parent,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    got, refusal = out.stdout.strip().splitlines()[-2:]
+    got = json.loads(got)
+    assert got["seed_from"]["controller"] == "thesis_ze2cm_pb4cm"
+    assert got["seed_from"]["sha256"] == got["sha256"]
+    assert got["loaded"]
+    assert got["through_tunable"] < 1e-6  # its raw parameters give the seed back (float32)
+    assert got["thesis"] is None  # without it: the config's thesis preset
+    assert refusal.startswith("--seed-from: controllers[2].params_from.controller")
+    assert "thesis_ze2cm_pb4cm" in refusal  # the file's entries are listed
