@@ -15,13 +15,18 @@ from one of them (``params_from``, docs/TUNING.md).
 
 A DIR that holds a ``python -m suspjax.tune`` run instead (params.json and metrics.json,
 such as run 36's) gets a table of its fuzzy controllers: the held-out cost
-(``iso_c_heldout``), steps and stop, and every deflection set's σ in cm, from params.json.
+(``iso_c_heldout``), steps and stop, every deflection set's σ and centre in cm (from
+params.json), and, where its history.csv has ``flc_tuned``, the mean training cost over the
+controller's last :data:`LAST_STEPS` steps minus ``flc_tuned``'s on the same steps (every
+tuned controller of a run draws the same training batches, so this is a paired
+difference: run 37's screen ranks its seeds by it).
 
     python benchmarks/basins_read.py DIR [DIR ...] [--params-json FILE]
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 import sys
@@ -103,16 +108,47 @@ def rows_of(s, run: dict) -> list[dict]:
     return out
 
 
+#: The steps at the end of each controller's tune over which tune_rows compares its training
+#: cost with flc_tuned's.
+LAST_STEPS = 20
+
+
+def training_costs(d: Path) -> dict[str, dict[int, float]]:
+    """``controller -> {step: training cost}`` from a tune run's history.csv (``{}``
+    without one)."""
+    path = d / "history.csv"
+    if not path.is_file():
+        return {}
+    out: dict[str, dict[int, float]] = {}
+    with path.open(newline="") as f:
+        for row in csv.DictReader(f):
+            out.setdefault(row["controller"], {})[int(row["step"])] = float(row["cost"])
+    return out
+
+
+def last_steps_against(costs: dict[int, float], reference: dict[int, float] | None):
+    """The mean of ``costs`` minus ``reference`` over the last LAST_STEPS steps of
+    ``costs`` that both have (``None`` without a reference or a common step)."""
+    if not reference:
+        return None
+    steps = [k for k in sorted(costs)[-LAST_STEPS:] if k in reference]
+    return sum(costs[k] - reference[k] for k in steps) / len(steps) if steps else None
+
+
 def tune_rows(d: Path) -> list[dict]:
-    """A tune run's fuzzy controllers: held-out cost, steps, stop, deflection sets' σ."""
+    """A tune run's fuzzy controllers: held-out cost, steps, stop, deflection sets' σ and
+    centres, and the last steps' training cost against ``flc_tuned``'s."""
     params = json.loads((d / "params.json").read_text())
     metrics = json.loads((d / "metrics.json").read_text())
+    history = training_costs(d)
     out = []
     for name, entry in params.items():
         if entry["type"] != "fuzzy" or "centres" not in entry["params"]:
             continue  # (a preview-wrapped FLC keeps its sets under "base")
         p = entry["params"]
         sigma = [100 * w / p["input_scaling"][0] for w in p["widths"][0]]
+        centres = [100 * c / p["input_scaling"][0] for c in p["centres"][0]]
+        last = last_steps_against(history.get(name, {}), history.get("flc_tuned"))
         out.append(
             {
                 "controller": name,
@@ -120,6 +156,8 @@ def tune_rows(d: Path) -> list[dict]:
                 "steps": entry.get("steps"),
                 "stopped": entry.get("stopped"),
                 "sigma_cm": ", ".join(f"{v:.1f}" for v in sigma),
+                "centres_cm": ", ".join(f"{v:.1f}" for v in centres),
+                "last_steps": None if last is None else f"{last:+.4f}",
             }
         )
     return out
@@ -137,6 +175,8 @@ def main():
                 ("steps", "steps"),
                 ("stopped", "stopped by"),
                 ("sigma_cm", "deflection's sets σ (cm)"),
+                ("centres_cm", "their centres (cm)"),
+                ("last_steps", f"training cost, last {LAST_STEPS} steps, minus flc_tuned's"),
             ]
             print(table(tune_rows(d), columns))
             continue

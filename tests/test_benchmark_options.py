@@ -385,10 +385,14 @@ def test_the_basins_reader_reads_a_hand_off_run_and_refuses_other_folders(tmp_pa
     after = "gradient tuner from CMA-ES's mean after"
     assert rows[f"{after} 9000 simulations"].endswith("| 1.2 | 10136 | 25800 |")
     assert rows[f"{after} 12000 simulations"].endswith("| 1.4 | 13472 | – |")
-    # run 36's tune from CMA-ES's end: the deflection's five sets, the middle one narrow
+    # run 36's tune from CMA-ES's end: the deflection's five sets, the middle one narrow,
+    # their centres, and its last 20 steps' training cost against flc_tuned's (history.csv)
     assert rows["flc_cmaes_tuned"] == (
-        "| flc_cmaes_tuned | 2.4401 | 90 | plateau | 165.8, 32.8, 1.7, 192.0, 2.8 |"
+        "| flc_cmaes_tuned | 2.4401 | 90 | plateau | 165.8, 32.8, 1.7, 192.0, 2.8 "
+        "| -22.4, -10.8, -2.3, 8.4, 17.0 | -0.0164 |"
     )
+    assert rows["flc_tuned"].endswith("| +0.0000 |")  # the reference itself
+    assert rows["flc_cmaes"].endswith("| – |")  # loaded, not tuned: no history
     # --params-json: every row's FLC, loadable by a config entry's params_from: the thesis
     # seed's row is the preset (through the Tunable and back), CMA-ES's end is not
     import json
