@@ -49,8 +49,9 @@ from suspjax.controllers import fuzzy  # noqa: E402
 from suspjax.io import write_json  # noqa: E402
 from suspjax.params_file import to_json  # noqa: E402
 
-#: The deflection's set indices.
-NB, ZE, PB = 0, 2, 4
+#: The deflection's sets by index (the seeds' names use them).
+SET_NAMES = ("nb", "ns", "ze", "ps", "pb")
+NB, ZE, PB = (SET_NAMES.index(name) for name in ("nb", "ze", "pb"))
 #: name -> (preset, {set index: σ}).
 SEEDS = {
     "thesis_ze1cm": ("thesis", {ZE: 0.01}),
@@ -62,10 +63,6 @@ SEEDS = {
     "thesis_ze2cm_nb4cm": ("thesis", {ZE: 0.02, NB: 0.04}),
     "thesis_antisymmetric_pb4cm": ("thesis_antisymmetric", {PB: 0.04}),
 }
-
-
-#: The deflection's sets by index, for the pair seeds' names.
-SET_NAMES = ("nb", "ns", "ze", "ps", "pb")
 
 
 def pair_seeds(sigma: float) -> dict:
