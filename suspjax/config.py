@@ -647,6 +647,60 @@ TUNE_ITEM = Section(
             doc="draw each training road's vehicle from tuning.vehicle_distribution "
             "(false: the nominal vehicle)",
         ),
+        Section(
+            "screen",
+            (
+                Key(
+                    "sigma",
+                    "float",
+                    None,
+                    unit="scaled input",
+                    minimum=0.0,
+                    exclusive_minimum=True,
+                    nullable=True,
+                    doc="σ of the narrowed membership sets, in the input's scaled units (m "
+                    "of deflection at the thesis preset's input scaling of 1); null: no "
+                    "screen, the seed alone is tuned",
+                ),
+                Key(
+                    "input",
+                    "int",
+                    0,
+                    minimum=0,
+                    doc="the fuzzy input whose sets are narrowed (0-based; 0 is the thesis "
+                    "preset's suspension deflection)",
+                ),
+                Key(
+                    "sets",
+                    "int",
+                    2,
+                    minimum=1,
+                    doc="how many of the input's sets each start narrows: every combination "
+                    "of that many (2 with five sets: ten starts, plus the seed)",
+                ),
+                Key(
+                    "steps",
+                    "int",
+                    None,
+                    minimum=1,
+                    nullable=True,
+                    doc="each start's steps (its schedule over them); null: tuning.optimiser.steps",
+                ),
+                Key(
+                    "rank_over",
+                    "int",
+                    20,
+                    minimum=1,
+                    doc="the starts are ranked by their mean training cost over this many "
+                    "last steps (the same steps, so the same roads, for every start)",
+                ),
+            ),
+            doc="A screen of starts for a fuzzy seed (suspjax.screen): the seed and the "
+            "seed with each combination of `sets` of one input's membership sets narrowed "
+            "to σ = `sigma`, each tuned on the same training roads; the start with the "
+            "lowest training cost over its last `rank_over` steps is the tuned controller "
+            '(docs/TUNING.md, "A screen of starts").',
+        ),
     ),
     doc="One controller to tune.",
 )
@@ -951,6 +1005,28 @@ def _check_tuning(cfg: dict) -> None:
                     raise ConfigError(
                         f"{path}.free[{j}]", g, f"allowed for {spec['type']}: {', '.join(groups)}"
                     )
+        screen = item["screen"]
+        if screen["sigma"] is not None and spec["type"] != "fuzzy":
+            raise ConfigError(
+                f"{path}.screen.sigma",
+                screen["sigma"],
+                f"a screen narrows fuzzy membership sets; {item['controller']!r} is "
+                f"{spec['type']}: use null",
+            )
+        steps = screen["steps"] or cfg["tuning"]["optimiser"]["steps"]
+        if screen["sigma"] is not None and steps <= cfg["tuning"]["optimiser"]["warmup_steps"]:
+            raise ConfigError(
+                f"{path}.screen.steps",
+                steps,
+                "must be > tuning.optimiser.warmup_steps "
+                f"({cfg['tuning']['optimiser']['warmup_steps']})",
+            )
+        if screen["sigma"] is not None and screen["rank_over"] > steps:
+            raise ConfigError(
+                f"{path}.screen.rank_over",
+                screen["rank_over"],
+                f"at most the starts' steps ({steps})",
+            )
         tuned = item["name"] or f"{item['controller']}_tuned"
         if tuned in names:
             raise ConfigError(f"{path}.name", tuned, "must differ from every controller name")

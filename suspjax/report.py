@@ -113,6 +113,32 @@ def _fuzzy_figures(out, controllers, tuned_info, save_figure) -> list[str]:
     return lines
 
 
+def _screen_lines(name: str, screen: dict) -> list[str]:
+    """The report's account of one screen of starts (suspjax.screen, screen.json)."""
+    lo, hi = screen["window"]
+    lines = [
+        f"{name} is the best of a screen of {len(screen['starts'])} starts "
+        f"(`tuning.tune[].screen`): the seed, and the seed with each combination of "
+        f"{screen['sets']} of "
+        f"input {screen['input']}'s membership sets at σ = {screen['sigma']:g}, each tuned "
+        f"for {screen['steps']} steps on the same training roads "
+        f"({screen['simulations']} training simulations in all), ranked by the mean training "
+        f"cost over steps {lo}–{hi - 1}; every start's history is in screen.csv.",
+        "",
+        "| start | narrowed sets | mean training cost, ranked steps | last step's cost |",
+        "|---|---|---|---|",
+    ]
+    for start in screen["starts"]:
+        mark = " (kept)" if start["label"] == screen["winner"] else ""
+        sets = ", ".join(str(j) for j in start["narrowed"]) or "none (the seed)"
+        final = start["final_cost"]
+        lines.append(
+            f"| {start['label']}{mark} | {sets} | {start['window_cost']:.4f} | "
+            f"{'–' if final is None else f'{final:.4f}'} |"
+        )
+    return lines
+
+
 def _export(out, controllers, tuned_info) -> list[str]:
     from suspjax.export import write_fcl, write_fis
 
@@ -201,6 +227,9 @@ def write_report(
                 f"| {name} | {info['seed']} | {info['family']} | "
                 f"{', '.join(info['free'])} | {info['steps']} | {info['stopped']} |"
             )
+        for name, info in tuned_info.items():
+            if info.get("screen"):
+                lines += ["", *_screen_lines(name, info["screen"])]
         fig = plots.cost_history_figure(histories)
         save_figure(fig, out / "cost_history.png")
         lines += ["", "![cost history](cost_history.png)", ""]

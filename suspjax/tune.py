@@ -112,7 +112,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     from suspjax import robust as robust_lib
     from suspjax.build import BuiltController, build_all
     from suspjax.evaluate import evaluate
-    from suspjax.parameterise import VEHICLE_RATE_FAMILIES, family_groups, make_tunable
+    from suspjax.parameterise import VEHICLE_RATE_FAMILIES
     from suspjax.report import write_report
     from suspjax.tune_setup import make_tuning_loss, tuning_setup
     from suspjax.tuning import tune
@@ -121,6 +121,14 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     if resume:
         _check_resumable(cfg, out)
     model, vehicle, scenarios, controllers = build_all(cfg)
+    by_name = {b.name: b for b in controllers}
+    # Every item's tunable and screen starts before anything is written: a screen that does
+    # not fit its seed is refused like any other bad value.
+    dtype = jnp.float64 if cfg["simulation"]["dtype"] == "float64" else jnp.float32
+    prepared = [
+        _prepare(i, item, by_name, model, vehicle, dtype)
+        for i, item in enumerate(cfg["tuning"]["tune"])
+    ]
     # What the run is, first: a run stopped at any point has recorded how to repeat it.
     write_json(out / "config.json", cfg)
     write_json(out / "run.json", run_record(cfg, "suspjax.tune"))
@@ -132,52 +140,45 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     dt, dtype, key = setup.dt, setup.dtype, setup.key
     sample_roads, cost, opt = setup.sample_roads, setup.cost, setup.optimiser
 
-    by_name = {b.name: b for b in controllers}
-    histories, tuned, tuned_info = {}, [], {}
+    histories, tuned, tuned_info, screens = {}, [], {}, {}
     ckpt_dir = out / "checkpoints"
-    for item in tcfg["tune"]:
-        seed = by_name[item["controller"]]
-        name = item["name"] or f"{seed.name}_tuned"
-        free = tuple(item["free"] or family_groups(seed.spec))
-        # The seed in the simulation's dtype (a float32 config run where x64 is on, as in
-        # a notebook, would otherwise mix float64 seed values into a float32 closed loop).
-        seed_params = jax.tree_util.tree_map(
-            lambda x: (
-                jnp.asarray(x, dtype) if jnp.issubdtype(jnp.result_type(x), jnp.floating) else x
-            ),
-            seed.params,
-        )
-        tunable = make_tunable(seed.spec, seed_params, model, free)
-        raw0 = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), tunable.raw)
-        tunable = tunable._replace(raw=raw0)
-        # A seed loaded with its own vehicle (params_from: a tuned passive's rates) is tuned
-        # from that vehicle, not the configured one.
-        own = vehicle if seed.vehicle is None else seed.vehicle
-        if item["robust"]:  # a fresh vehicle per training road (suspjax.robust)
+    for item, (name, seed, tunable, own, starts) in zip(tcfg["tune"], prepared, strict=True):
+        free = tunable.free
+
+        def build_loss(tunable, seed=seed, own=own, robust=item["robust"]):
+            if robust:  # a fresh vehicle per training road (suspjax.robust)
+                return robust_lib.make_robust_loss(model, seed.controller, tunable, own, dt, cost)
+            # The batched core's loss where it has the model and controller (the same cost
+            # and gradient, faster: docs/PERFORMANCE.md), else the per-road one.
+            return make_tuning_loss(cfg, model, seed, tunable, own, dt, cost, use_fast=True)
+
+        if item["robust"]:
             dist = robust_lib.VehicleDistribution.from_config(tcfg["vehicle_distribution"])
-            loss = robust_lib.make_robust_loss(model, seed.controller, tunable, own, dt, cost)
             sampler = robust_lib.vehicle_sampler(sample_roads, dist, own, train["batch"])
         else:
-            # The batched core's loss where it has the model and controller (the same cost and
-            # gradient, faster: docs/PERFORMANCE.md), else the per-road one.
-            loss = make_tuning_loss(cfg, model, seed, tunable, own, dt, cost, use_fast=True)
             sampler = sample_roads
-        result = tune(
-            tunable,
-            loss,
-            sampler,
-            opt,
+        options = dict(
             # Every tuned controller trains on the same road stream, so that two of them
             # (robust vs nominal, with and without preview) differ only in what they are.
             key=jax.random.fold_in(key, 0),
             vehicle=own,
             out_dir=ckpt_dir,
-            label=name,
             checkpoint_every=tcfg["checkpoint_every"],
             resume=resume,
             stop_after=stop_after,
         )
-        if result.stopped == "stop_after":
+        if starts is None:
+            result = tune(tunable, build_loss(tunable), sampler, opt, label=name, **options)
+            record = None
+        else:
+            result, record, start_histories = _run_screen(
+                name, tunable, starts, build_loss, sampler, opt, item["screen"], train, options
+            )
+            if result is not None:
+                screens[name] = record
+                write_json(out / "screen.json", screens)
+                write_atomic(out / "screen.csv", _history_csv(start_histories))
+        if result is None or result.stopped == "stop_after":
             return 130
         histories[name] = result.history
         write_atomic(out / "history.csv", _history_csv(histories))
@@ -195,6 +196,8 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
             "steps": len(result.history),
             "robust": item["robust"],
         }
+        if record is not None:
+            tuned_info[name]["screen"] = record
     tune_time = time.perf_counter() - started
 
     everyone = controllers + tuned
@@ -235,6 +238,114 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     for div in evaluation.divergences:
         print("diverged: " + div.message(), file=sys.stderr)
     return EXIT_DIVERGED if evaluation.divergences else 0
+
+
+def _prepare(i: int, item: dict, by_name: dict, model, vehicle, dtype):
+    """One ``tuning.tune`` item's tuned name, seed, tunable (raw in ``dtype``), vehicle and
+    screen starts (None without a screen); a screen that does not fit the seed is a
+    :class:`~suspjax.config.ConfigError` naming its key."""
+    import jax
+    import jax.numpy as jnp
+
+    from suspjax.config import ConfigError
+    from suspjax.parameterise import family_groups, make_tunable
+    from suspjax.screen import narrowed_starts
+
+    seed = by_name[item["controller"]]
+    name = item["name"] or f"{seed.name}_tuned"
+    free = tuple(item["free"] or family_groups(seed.spec))
+    # The seed in the simulation's dtype (a float32 config run where x64 is on, as in a
+    # notebook, would otherwise mix float64 seed values into a float32 closed loop).
+    seed_params = jax.tree_util.tree_map(
+        lambda x: jnp.asarray(x, dtype) if jnp.issubdtype(jnp.result_type(x), jnp.floating) else x,
+        seed.params,
+    )
+    tunable = make_tunable(seed.spec, seed_params, model, free)
+    raw0 = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), tunable.raw)
+    tunable = tunable._replace(raw=raw0)
+    # A seed loaded with its own vehicle (params_from: a tuned passive's rates) is tuned
+    # from that vehicle, not the configured one.
+    own = vehicle if seed.vehicle is None else seed.vehicle
+    screen = item["screen"]
+    starts = None
+    if screen["sigma"] is not None:
+        try:
+            starts = narrowed_starts(
+                tunable,
+                seed_params,
+                input=screen["input"],
+                sets=screen["sets"],
+                sigma=screen["sigma"],
+            )
+        except ValueError as err:
+            key = "sets" if str(err).startswith("sets") else "input"
+            raise ConfigError(
+                f"tuning.tune[{i}].screen.{key}", screen[key], f"{err} ({seed.name!r})"
+            ) from None
+    return name, seed, tunable, own, starts
+
+
+def _run_screen(name, tunable, starts, build_loss, sampler, opt, screen, train, options):
+    """Tune every start (suspjax.screen) on the same road stream, for ``screen.steps``;
+    return the best start's result (None if interrupted by ``stop_after``), the screen's
+    record (screen.json) and every start's history (screen.csv)."""
+    import numpy as np
+
+    from suspjax.screen import window_costs
+    from suspjax.tuning import make_stepper, tune
+
+    spec = opt._replace(steps=screen["steps"] or opt.steps)
+    # One compiled step for every start where the narrowed group is free; the loss holds
+    # the fixed groups, so with widths fixed each start needs a loss (and compile) of its own.
+    shared = "widths" in tunable.free
+    loss = build_loss(tunable)
+    stepper = make_stepper(loss, spec, sampler, compiler_options="auto") if shared else None
+    results = []
+    for start in starts:
+        start_tunable = tunable._replace(raw=start.raw)
+        result = tune(
+            start_tunable,
+            loss if shared else build_loss(start_tunable),
+            sampler,
+            spec,
+            label=f"{name}.{start.label}",
+            stepper=stepper,
+            **options,
+        )
+        if result.stopped == "stop_after":
+            return None, None, None
+        results.append(result)
+    costs, window = window_costs([r.history for r in results], screen["rank_over"])
+    best = int(np.argmin(costs))
+    # Training simulations: one closed-loop run of the batch per evaluation (lbfgs's line
+    # search evaluates more than once per step).
+    simulations = (
+        sum(int(sum(row.get("evaluations", 1) or 1 for row in r.history)) for r in results)
+        * train["batch"]
+    )
+    record = {
+        "input": screen["input"],
+        "sets": screen["sets"],
+        "sigma": screen["sigma"],
+        "steps": spec.steps,
+        "rank_over": screen["rank_over"],
+        "window": [window.start, window.stop],
+        "winner": starts[best].label,
+        "simulations": simulations,
+        "starts": [
+            {
+                "label": start.label,
+                "narrowed": list(start.narrowed),
+                "window_cost": cost_,
+                "final_cost": float(r.history[-1]["cost"]) if r.history else None,
+                "steps": len(r.history),
+                "stopped": r.stopped,
+            }
+            for start, r, cost_ in zip(starts, results, costs, strict=True)
+        ],
+    }
+    histories = {f"{name}.{s.label}": r.history for s, r in zip(starts, results, strict=True)}
+    return results[best], record, histories
 
 
 def _params_json(controllers, tuned_info, vehicle) -> dict:

@@ -408,6 +408,7 @@ def tune(
     resume: bool = False,
     stop_after: int | None = None,
     compiler_options: dict | str | None = "auto",
+    stepper: Stepper | None = None,
 ) -> TuneResult:
     """Run the optimiser loop (see the module docstring).
 
@@ -424,10 +425,18 @@ def tune(
         stop_after: stop (as if interrupted) after this many steps of this call, for tests.
         compiler_options: how the step is compiled (:func:`make_step`; here ``"auto"``:
             the loop calls the step at top level).
+        stepper: a :func:`make_stepper` of this ``loss``, ``sample_roads`` and
+            ``optimiser_spec`` to run instead of building one (``compiler_options`` then
+            unused): several starts of one tunable (:mod:`suspjax.screen`) share its
+            compiled step. The loss holds the tunable's fixed part, so a start may differ
+            from the tunable's raw point only in its free groups.
     """
     free_raw, fixed = split(tunable.raw, tunable.free)
     finished = None
-    stepper = make_stepper(loss, optimiser_spec, sample_roads, compiler_options=compiler_options)
+    if stepper is None:
+        stepper = make_stepper(
+            loss, optimiser_spec, sample_roads, compiler_options=compiler_options
+        )
     opt_state = stepper.init(free_raw)
     history: list[dict] = []
     start = 0

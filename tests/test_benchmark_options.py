@@ -490,3 +490,62 @@ def test_benchmarks_load_the_seed_flc_from_a_params_json():
     assert got["thesis"] is None  # without it: the config's thesis preset
     assert refusal.startswith("--seed-from: controllers[2].params_from.controller")
     assert "thesis_ze2cm_pb4cm" in refusal  # the file's entries are listed
+
+
+def test_the_screen_reader_reproduces_run31s_reading_of_the_tuned_flc():
+    """benchmarks/screen_vs_cma.py, given a tune run's plain tuned FLC (run 38's stream 0:
+    the config's tuner, held-out 2.4542 as in run 31) and run 31's CMA-ES, reads its seeds'
+    first crossings as derivative_free.py did (ratio_vs_gradient: 2.7-12.8x, median 4.8x)
+    and each seed's last score by 10x (derivative_free.py's heldout_at_multiple)."""
+    import json
+
+    out = _run("screen_vs_cma.py", "results/run38/screen/seed0/out", "flc_tuned", "results/run31")
+    assert out.returncode == 0, out.stderr
+    assert "held-out cost 2.4542 with 2400 simulations (150 steps × 16 roads)" in out.stdout
+    assert "| results/run31 | 16 | 40.00× | 10 of 10 | 2.70× | 4.80× | 2 of 10 |" in out.stdout
+    run31 = json.loads((BENCHMARKS / "results" / "run31" / "derivative_free.json").read_text())
+    target = run31["target_heldout_cost"]
+    for seed in run31["seeds"]:
+        row = next(
+            line
+            for line in out.stdout.splitlines()
+            if line.startswith(f"| results/run31 | {seed['seed']} |")
+        )
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert float(cells[5]) == pytest.approx(seed["ratio_vs_gradient"], abs=0.05)
+        assert cells[6] == ("yes" if seed["heldout_at_multiple"] <= target else "no")
+
+
+def test_the_screen_reader_counts_a_screens_simulations_and_refuses_what_it_cannot_read(
+    tmp_path,
+):
+    out = _run(
+        "screen_vs_cma.py", "results/run38/screen/seed0/out", "flc_screened", "results/run31"
+    )
+    assert out.returncode == 0, out.stderr
+    assert "with 10560 simulations (11 starts × 60 steps × the batch)" in out.stdout
+    # stream 1's end, scored on the config's cost scale in run 38's heldout run
+    out = _run(
+        "screen_vs_cma.py",
+        *("results/run38/screen/seed1/out", "flc_screened", "results/run31"),
+        *("--heldout-from", "results/run38/heldout/out", "screen_seed1_flc_screened"),
+    )
+    assert out.returncode == 0, out.stderr
+    assert "held-out cost 2.4424, scored as screen_seed1_flc_screened" in out.stdout
+    for argv, message in (
+        (("results/run38/screen/seed0/out", "flc_screened"), "give RUN NAME CMA"),
+        (("results/run38/screen/seed0/out", "nope", "results/run31"), "no controller 'nope'"),
+        (("results/run38/screen/seed0/out", "flc_tuned", str(tmp_path)), "no derivative_free.json"),
+        ((str(tmp_path), "flc_tuned", "results/run31"), "no metrics.json"),
+        (
+            ("results/run38/screen/seed1/out", "flc_screened", "results/run31", "--heldout-from"),
+            "needs a folder and an entry",
+        ),
+        (
+            ("results/run38/screen/seed1/out", "flc_screened", "results/run31")
+            + ("--heldout-from", "results/run38/heldout/out", "nope"),
+            "no controller 'nope'",
+        ),
+    ):
+        out = _run("screen_vs_cma.py", *argv)
+        assert out.returncode == 1 and message in out.stderr, out.stderr

@@ -1,0 +1,179 @@
+"""A tune run's screened FLC against saved CMA-ES runs (nothing simulated): how many
+closed-loop simulations CMA-ES needed to score as low on the held-out roads.
+
+The **target** is the tuned controller ``NAME``'s held-out cost in the tune run ``RUN``
+(``metrics.json``, scenario ``iso_c_heldout``: the config's 8 × 5 s held-out roads, the
+same cost derivative_free.py scores CMA-ES's mean on), and its **simulations** are all its
+screen's (``screen.json``: every start × its steps × the training batch, the losing starts
+included), or, for a controller tuned without a screen, its steps × the batch (params.json,
+config.json). For each ``CMA`` folder (a ``derivative_free.py`` run: ``derivative_free.json``,
+its seeds scored on the held-out roads) and each of its CMA-ES seeds:
+
+* **first crossing**: the simulations until the seed's mean first scored at or below the
+  target (``–``: not within its budget), and that over the target's simulations;
+* **at 10×**: whether its last score within 10× the target's simulations is at or below the
+  target (``–`` where its budget stops short of 10×).
+
+``--heldout-from DIR ENTRY``: the target cost is ``ENTRY``'s held-out cost in ``DIR``'s
+metrics.json instead (the simulations stay ``RUN``'s). A tune run with another
+``tuning.seed`` scores its held-out roads on that seed's cost scale (the references' batch
+is drawn from it too); run 38 scored every stream's FLC on the config's scale in one run
+(``tuning.tune`` empty, each FLC loaded by ``params_from``) and reads the targets there.
+
+A summary row per folder gives its batch, its budget over the target's simulations, how
+many seeds crossed, the median ratio over all seeds (a seed that never crossed counts as
+above every one that did: the median is a bound, ``≥ budget ratio``, when fewer than half
+crossed), and how many seeds are as low at 10×. docs/PERFORMANCE.md's run 38 reads these
+tables.
+
+    python benchmarks/screen_vs_cma.py RUN NAME CMA [CMA ...] [--heldout-from DIR ENTRY]
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from _common import first_reaching, heldout_by, setup, table  # noqa: I001
+
+setup([a for a in sys.argv[1:] if a in ("-h", "--help")], doc=__doc__, options={})
+SCENARIO = "iso_c_heldout"
+MULTIPLE = 10
+
+
+def target_of(run: Path, name: str) -> tuple[float, int, str]:
+    """``(held-out cost, simulations, how they were counted)`` of ``name`` in ``run``."""
+    metrics = json.loads((run / "metrics.json").read_text())
+    if name not in metrics:
+        raise SystemExit(f"{run}: no controller {name!r} in metrics.json; it has {sorted(metrics)}")
+    cost = float(metrics[name][SCENARIO]["cost"])
+    screens = run / "screen.json"
+    screen = json.loads(screens.read_text()).get(name) if screens.is_file() else None
+    if screen is not None:
+        how = f"{len(screen['starts'])} starts × {screen['steps']} steps × the batch"
+        return cost, int(screen["simulations"]), how
+    entry = json.loads((run / "params.json").read_text())[name]
+    batch = json.loads((run / "config.json").read_text())["tuning"]["train_roads"]["batch"]
+    return cost, int(entry["steps"]) * int(batch), f"{entry['steps']} steps × {batch} roads"
+
+
+def read(cma_dir: Path, cost: float, simulations: int) -> tuple[list[dict], dict]:
+    """Per-seed rows and the summary row of one derivative_free.py run."""
+    data = json.loads((cma_dir / "derivative_free.json").read_text())
+    batch = data["options"].get("train_batch") or 16
+    rows, ratios = [], []
+    for seed in data["seeds"]:
+        history = seed["history"]
+        crossed = first_reaching(history, cost)
+        budget = seed["simulations_run"]
+        ratio = None if crossed is None else crossed / simulations
+        ratios.append(ratio)
+        at = None
+        if budget >= MULTIPLE * simulations:
+            scores = heldout_by(history, MULTIPLE * simulations)
+            at = bool(scores) and scores[-1] <= cost
+        rows.append(
+            {
+                "folder": str(cma_dir),
+                "seed": seed["seed"],
+                "budget": budget,
+                "crossed": crossed,
+                "ratio": ratio,
+                "best": f"{min(h['heldout_cost'] for h in history):.4f}",
+                "at": at,
+            }
+        )
+    budget_ratio = min(r["budget"] for r in rows) / simulations
+    ordered = sorted(ratios, key=lambda r: float("inf") if r is None else r)
+    n = len(ordered)
+    middle = ordered[(n - 1) // 2 : n // 2 + 1]  # one or two values
+    if any(r is None for r in middle):
+        median = f"≥ {budget_ratio:.2f}×"  # fewer than half crossed within the budget
+    else:
+        median = f"{sum(middle) / len(middle):.2f}×"
+    known = [r["at"] for r in rows if r["at"] is not None]
+    summary = {
+        "folder": str(cma_dir),
+        "batch": batch,
+        "budget_ratio": f"{budget_ratio:.2f}×",
+        "crossed": f"{sum(r is not None for r in ratios)} of {n}",
+        "median": median,
+        "min": None if all(r is None for r in ratios) else f"{ordered[0]:.2f}×",
+        "at_10x": f"{sum(known)} of {len(known)}" if known else None,
+    }
+    return rows, summary
+
+
+def main():
+    args = sys.argv[1:]
+    heldout_from = None
+    if "--heldout-from" in args:
+        at = args.index("--heldout-from")
+        if len(args) < at + 3:
+            raise SystemExit("--heldout-from needs a folder and an entry (see --help)")
+        heldout_from = (Path(args[at + 1]), args[at + 2])
+        args = args[:at] + args[at + 3 :]
+    if len(args) < 3:
+        raise SystemExit("give RUN NAME CMA [CMA ...] (see --help)")
+    run, name, dirs = Path(args[0]), args[1], [Path(a) for a in args[2:]]
+    for d in dirs:
+        if not (d / "derivative_free.json").is_file():
+            raise SystemExit(f"{d}: no derivative_free.json (a derivative_free.py run)")
+    for f in ("metrics.json", "params.json", "config.json"):
+        if not (run / f).is_file():
+            raise SystemExit(f"{run}: no {f} (a python -m suspjax.tune run)")
+    cost, simulations, how = target_of(run, name)
+    scored = ""
+    if heldout_from is not None:
+        folder, entry = heldout_from
+        if not (folder / "metrics.json").is_file():
+            raise SystemExit(f"--heldout-from {folder}: no metrics.json")
+        metrics = json.loads((folder / "metrics.json").read_text())
+        if entry not in metrics:
+            raise SystemExit(
+                f"--heldout-from {folder}: no controller {entry!r}; it has {sorted(metrics)}"
+            )
+        cost = float(metrics[entry][SCENARIO]["cost"])
+        scored = f", scored as {entry} in {folder}"
+    print(
+        f"{run} {name}: held-out cost {cost:.4f}{scored} with {simulations} simulations ({how})\n"
+    )
+    all_rows, summaries = [], []
+    for d in dirs:
+        rows, summary = read(d, cost, simulations)
+        all_rows += rows
+        summaries.append(summary)
+    print(
+        table(
+            summaries,
+            [
+                ("folder", "CMA-ES run"),
+                ("batch", "roads per candidate"),
+                ("budget_ratio", "budget / target's simulations"),
+                ("crossed", "seeds that crossed"),
+                ("min", "fewest (ratio)"),
+                ("median", "median ratio"),
+                ("at_10x", "as low at 10×"),
+            ],
+        )
+    )
+    print()
+    print(
+        table(
+            all_rows,
+            [
+                ("folder", "CMA-ES run"),
+                ("seed", "seed"),
+                ("budget", "budget"),
+                ("best", "lowest held-out score"),
+                ("crossed", "first crossing (simulations)"),
+                ("ratio", "ratio"),
+                ("at", "as low at 10×"),
+            ],
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

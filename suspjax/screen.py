@@ -1,0 +1,116 @@
+"""A screen of starts: the tuner run from several starting points, the best one kept.
+
+The gradient tuner finishes in the basin of the point it starts from. From the thesis
+preset that is not the lowest-cost basin there is: FLCs whose deflection input has a middle
+membership set a few centimetres wide ride better at a lower cost, and the tuner from the
+preset widens that set instead (docs/TUNING.md, "The tuned FLC is not the best FLC there
+is"; docs/PERFORMANCE.md, runs 34-37). A screen (``tuning.tune[].screen``) tunes several
+starts on the same training roads and keeps the one whose training cost over its last
+steps is lowest:
+
+* :func:`narrowed_starts` — the seed itself and, for a fuzzy seed, the seed with each
+  combination of ``sets`` of one input's membership sets narrowed to ``σ = sigma``
+  (scaled-input units: metres of deflection at the thesis preset's scaling of 1). With the
+  thesis preset, ``input: 0, sets: 2, sigma: 0.03``: the preset and its ten pairs of
+  deflection sets at 3 cm.
+* :func:`window_costs` — each start's mean training cost over the same last steps: every
+  start trains on the same road stream (step ``k`` on the roads of ``fold_in(key, k)``), so
+  over the same steps the starts are compared on the same roads.
+
+Each start is a raw point of one :class:`~suspjax.parameterise.Tunable`: a narrowed set is
+the seed's width times ``exp(raw)`` with ``raw = log(sigma / seed width)``, the same
+parameterisation a seed with that width would have (``σ_seed · exp(r)``), shifted. So the
+starts can share one compiled step.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from suspjax.controllers import fuzzy
+from suspjax.parameterise import Tunable
+
+
+class Start(NamedTuple):
+    """One start of a screen.
+
+    Attributes:
+        label: ``"seed"``, or ``"sets_2_3"`` for the seed with sets 2 and 3 of the screened
+            input narrowed (0-based, in the input's order: NL, NS, Z, PS, PL for the thesis
+            preset).
+        raw: the start's raw point (every group of the tunable).
+        narrowed: the narrowed sets' indices (empty for the seed).
+    """
+
+    label: str
+    raw: dict
+    narrowed: tuple[int, ...]
+
+
+def fuzzy_params_of(params: Any) -> fuzzy.FuzzyParams:
+    """The :class:`~suspjax.controllers.fuzzy.FuzzyParams` of a fuzzy seed (its base where
+    it has a road preview), or ``ValueError``."""
+    base = getattr(params, "base", params)
+    if not isinstance(base, fuzzy.FuzzyParams):
+        raise ValueError(f"narrowed starts need a fuzzy seed, got {type(base).__name__}")
+    return base
+
+
+def narrowed_starts(
+    tunable: Tunable, params: Any, *, input: int, sets: int, sigma: float
+) -> list[Start]:
+    """The seed and the seed with each combination of ``sets`` of input ``input``'s
+    membership sets at ``σ = sigma`` (scaled-input units), as raw points of ``tunable``
+    (:func:`suspjax.parameterise.fuzzy_tunable`'s, of the seed ``params``).
+
+    Raises ``ValueError`` naming what is allowed when ``input`` or ``sets`` does not fit
+    the seed or ``sigma`` is not positive.
+    """
+    widths = fuzzy_params_of(params).widths
+    if not 0 <= input < len(widths):
+        raise ValueError(f"input {input}: the seed has inputs 0 to {len(widths) - 1}")
+    seed_widths = np.abs(np.asarray(widths[input], dtype=float))
+    n_sets = len(seed_widths)
+    if not 1 <= sets <= n_sets:
+        raise ValueError(f"sets {sets}: input {input} has {n_sets} sets (allowed: 1 to {n_sets})")
+    if not sigma > 0:
+        raise ValueError(f"sigma {sigma}: allowed: > 0")
+    raw_widths = tunable.raw["widths"]
+    starts = [Start("seed", tunable.raw, ())]
+    for combo in itertools.combinations(range(n_sets), sets):
+        row = raw_widths[input]
+        for j in combo:
+            # the raw width of a set at sigma in the seed's parameterisation σ_seed·exp(raw)
+            row = row.at[j].set(jnp.log(sigma / max(seed_widths[j], 1e-30)).astype(row.dtype))
+        new_widths = tuple(row if i == input else w for i, w in enumerate(raw_widths))
+        label = "sets_" + "_".join(str(j) for j in combo)
+        starts.append(Start(label, {**tunable.raw, "widths": new_widths}, combo))
+    return starts
+
+
+def window_costs(histories: list[list[dict]], rank_over: int) -> tuple[list[float], range]:
+    """Each history's mean training cost over the same last ``rank_over`` steps.
+
+    The window is the last ``rank_over`` steps that every history has (a start that stopped
+    early on a plateau shortens it for all), so each start is scored on the same roads. A
+    start with a non-finite cost in the window scores ``inf``.
+
+    Returns:
+        ``(costs, steps)``: one mean per history, and the window's step indices.
+    """
+    n = min(len(h) for h in histories)
+    steps = range(max(n - rank_over, 0), n)
+    costs = []
+    for history in histories:
+        values = np.asarray([history[k]["cost"] for k in steps], dtype=float)
+        costs.append(
+            float(values.mean()) if values.size and np.all(np.isfinite(values)) else np.inf
+        )
+    return costs, steps
+
+
+__all__ = ["Start", "fuzzy_params_of", "narrowed_starts", "window_costs"]

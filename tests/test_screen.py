@@ -1,0 +1,258 @@
+"""A screen of starts (suspjax.screen, ``tuning.tune[].screen``): the starts it builds, how
+it ranks them, and a tune run with a screen checked against the tuner run from the
+winning start's seed on its own."""
+
+from __future__ import annotations
+
+import copy
+import csv
+import json
+import math
+
+import jax
+import numpy as np
+import pytest
+import yaml
+
+from suspjax.config import load_config
+from suspjax.controllers import fuzzy
+from suspjax.models import front_axle
+from suspjax.parameterise import FAMILY_GROUPS, make_tunable
+from suspjax.params_file import to_json
+from suspjax.schema import ConfigError
+from suspjax.screen import narrowed_starts, window_costs
+
+SIGMA = 0.03  # m: the narrowed sets' width
+
+#: A tiny front-axle tune with a screen of the seed and the seed with each four of the
+#: deflection's five sets narrowed: six starts, one compiled step.
+SMALL = {
+    "model": {"type": "front_axle"},
+    "simulation": {"dt": 0.001, "duration": 0.3},
+    "scenarios": [
+        {"name": "step", "road": {"type": "step", "height": 0.05, "start": 0.1, "side": "right"}}
+    ],
+    "controllers": [
+        {"name": "passive", "type": "passive"},
+        {"name": "flc", "type": "fuzzy", "preset": "thesis"},
+    ],
+    "tuning": {
+        "seed": 0,
+        "tune": [
+            {
+                "controller": "flc",
+                "screen": {"sigma": SIGMA, "sets": 4, "steps": 4, "rank_over": 2},
+            }
+        ],
+        "train_roads": {"duration": 0.5, "batch": 2},
+        "optimiser": {"steps": 6},
+        "cost": {"skip": 0.1},
+        "checkpoint_every": 2,
+    },
+    "figures": False,
+}
+
+
+def _seed(widths=None):
+    params = fuzzy.thesis_params("thesis")
+    if widths is not None:
+        params = fuzzy.FuzzyParams(
+            params.centres, widths, params.rule_outputs, params.output_gain, params.input_scaling
+        )
+    return params
+
+
+@pytest.mark.parametrize("seed_width", [1.0, 0.4])
+def test_narrowed_starts_set_the_named_sets_and_nothing_else(seed_width):
+    """Each start maps (through the seed's own parameterisation) to the seed with just its
+    named sets at σ = SIGMA, whatever the seed's widths were."""
+    seed = _seed(
+        widths=(np.full(5, seed_width, np.float32), np.full(5, 2 * seed_width, np.float32))
+    )
+    tunable = make_tunable({"type": "fuzzy"}, seed, front_axle(), FAMILY_GROUPS["fuzzy"])
+    starts = narrowed_starts(tunable, seed, input=0, sets=2, sigma=SIGMA)
+    assert [s.label for s in starts][:3] == ["seed", "sets_0_1", "sets_0_2"]
+    assert len(starts) == 1 + math.comb(5, 2)
+    vehicle = front_axle().default_params()
+    for start in starts:
+        _, params = tunable.to_params(start.raw, vehicle)
+        expected = np.array(seed.widths[0], float)
+        expected[list(start.narrowed)] = SIGMA
+        np.testing.assert_allclose(params.widths[0], expected, rtol=1e-6)
+        np.testing.assert_allclose(params.widths[1], seed.widths[1], rtol=1e-6)
+        for got, want in zip(params.centres, seed.centres, strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(params.rule_outputs, seed.rule_outputs, rtol=1e-6)
+        np.testing.assert_allclose(params.output_gain, seed.output_gain, rtol=1e-6)
+    assert starts[0].raw is tunable.raw and starts[0].narrowed == ()
+
+
+def test_narrowed_starts_refuse_what_does_not_fit_the_seed():
+    seed = _seed()
+    tunable = make_tunable({"type": "fuzzy"}, seed, front_axle(), FAMILY_GROUPS["fuzzy"])
+    for options, message in (
+        ({"input": 2, "sets": 2, "sigma": SIGMA}, "the seed has inputs 0 to 1"),
+        ({"input": 0, "sets": 6, "sigma": SIGMA}, "allowed: 1 to 5"),
+        ({"input": 0, "sets": 1, "sigma": 0.0}, "allowed: > 0"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            narrowed_starts(tunable, seed, **options)
+    with pytest.raises(ValueError, match="need a fuzzy seed"):
+        narrowed_starts(tunable, (), input=0, sets=1, sigma=SIGMA)
+
+
+def test_window_costs_compare_the_same_last_steps():
+    rows = lambda costs: [{"cost": c} for c in costs]  # noqa: E731
+    histories = [rows([9, 5, 3, 1]), rows([9, 2, 2]), rows([9, 1, math.nan])]
+    costs, steps = window_costs(histories, rank_over=2)
+    assert list(steps) == [1, 2]  # the shortest history has 3 steps
+    assert costs[:2] == [4.0, 2.0] and costs[2] == math.inf
+    costs, steps = window_costs(histories, rank_over=10)  # the whole common length
+    assert list(steps) == [0, 1, 2] and costs[0] == pytest.approx(17 / 3)
+
+
+@pytest.mark.parametrize(
+    "screen,key,allowed",
+    [
+        ({"sigma": -0.01}, "sigma", "> 0"),
+        ({"sigma": SIGMA, "sets": 0}, "sets", ">= 1"),
+        ({"sigma": SIGMA, "rank_over": 5}, "rank_over", "at most the starts' steps (4)"),
+        ({"sigma": SIGMA, "nsets": 2}, "nsets", "did you mean 'sets'"),
+    ],
+)
+def test_bad_screen_values_are_refused_by_name(screen, key, allowed):
+    cfg = copy.deepcopy(SMALL)
+    cfg["tuning"]["tune"][0]["screen"] = {"steps": 4, **screen}
+    with pytest.raises(ConfigError) as info:
+        load_config(cfg)
+    assert info.value.path == f"tuning.tune[0].screen.{key}"
+    assert allowed in str(info.value)
+
+
+def test_a_screen_of_a_controller_that_is_not_fuzzy_is_refused():
+    cfg = copy.deepcopy(SMALL)
+    cfg["tuning"]["tune"] = [{"controller": "passive", "screen": {"sigma": SIGMA}}]
+    with pytest.raises(ConfigError) as info:
+        load_config(cfg)
+    assert info.value.path == "tuning.tune[0].screen.sigma"
+    assert "'passive' is passive: use null" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "screen,key,allowed",
+    [
+        ({"input": 2}, "input", "the seed has inputs 0 to 1 ('flc')"),
+        ({"sets": 6}, "sets", "input 0 has 5 sets (allowed: 1 to 5)"),
+    ],
+)
+def test_a_screen_that_does_not_fit_the_seed_exits_2_before_writing(
+    screen, key, allowed, tmp_path, capsys
+):
+    from suspjax.tune import main
+
+    cfg = copy.deepcopy(SMALL)
+    cfg["tuning"]["tune"][0]["screen"].update(screen)
+    config = tmp_path / "bad.yaml"
+    config.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    code = main([str(config), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith(f"config error: tuning.tune[0].screen.{key}:"), err
+    assert allowed in err, err
+    assert not (tmp_path / "out" / "config.json").exists()
+
+
+def _rows(path):
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def screened(tmp_path_factory):
+    """The screened tune, then the winning start's seed (the preset with the winner's sets
+    at SIGMA, loaded from a params.json) tuned alone for the screen's steps, same roads."""
+    from suspjax.tune import run
+
+    base = tmp_path_factory.mktemp("screen")
+    assert run(load_config(copy.deepcopy(SMALL)), base / "screen") == 0
+    record = json.loads((base / "screen" / "screen.json").read_text())["flc_tuned"]
+    winner = next(s for s in record["starts"] if s["label"] == record["winner"])
+    widths = [np.ones(5), np.ones(5)]
+    widths[0][winner["narrowed"]] = SIGMA
+    seed = _seed(widths=tuple(np.asarray(w, np.float32) for w in widths))
+    (base / "seed.json").write_text(
+        json.dumps({"winner": {"type": "fuzzy", "params": to_json(seed)}})
+    )
+    alone = copy.deepcopy(SMALL)
+    alone["controllers"][1] = {
+        "name": "flc",
+        "type": "fuzzy",
+        "params_from": {"file": str(base / "seed.json"), "controller": "winner"},
+    }
+    alone["tuning"]["tune"] = [{"controller": "flc"}]
+    alone["tuning"]["optimiser"]["steps"] = record["steps"]
+    assert run(load_config(alone), base / "alone") == 0
+    # The screen interrupted in its first start (as a Ctrl-C would, after a checkpoint),
+    # then resumed.
+    assert run(load_config(copy.deepcopy(SMALL)), base / "resumed", stop_after=2) == 130
+    assert not (base / "resumed" / "screen.json").exists()
+    assert run(load_config(copy.deepcopy(SMALL)), base / "resumed", resume=True) == 0
+    return base, record
+
+
+def test_the_screen_keeps_the_start_with_the_lowest_cost_over_the_ranked_steps(screened):
+    base, record = screened
+    out = base / "screen"
+    assert [s["label"] for s in record["starts"]] == ["seed"] + [
+        "sets_" + "_".join(str(j) for j in range(5) if j != k) for k in range(4, -1, -1)
+    ]
+    assert record["window"] == [2, 4] and record["steps"] == 4
+    assert record["simulations"] == 6 * 4 * 2  # starts × steps × batch
+    # Each start's ranked cost recomputed from screen.csv, and the kept one the lowest.
+    rows = _rows(out / "screen.csv")
+    for start in record["starts"]:
+        costs = [float(r["cost"]) for r in rows if r["controller"] == f"flc_tuned.{start['label']}"]
+        assert len(costs) == 4
+        assert start["window_cost"] == pytest.approx(np.mean(costs[2:4]), rel=1e-12)
+    lowest = min(record["starts"], key=lambda s: s["window_cost"])
+    assert record["winner"] == lowest["label"]
+    # history.csv's flc_tuned is the kept start's history
+    kept = [r for r in rows if r["controller"] == f"flc_tuned.{record['winner']}"]
+    history = [r for r in _rows(out / "history.csv") if r["controller"] == "flc_tuned"]
+    assert [r["cost"] for r in history] == [r["cost"] for r in kept]
+    params = json.loads((out / "params.json").read_text())["flc_tuned"]
+    assert params["screen"]["winner"] == record["winner"]
+    report = (out / "report.md").read_text()
+    assert f"| {record['winner']} (kept) |" in report
+
+
+def test_a_start_is_the_tuner_from_a_seed_with_those_widths(screened):
+    """The winning start, tuned inside the screen (the preset's parameterisation, its widths'
+    raw values shifted), follows the tuner started from a seed with those widths: the same
+    training costs and tuned parameters, to float32 rounding."""
+    base, record = screened
+    kept = [
+        float(r["cost"])
+        for r in _rows(base / "screen" / "screen.csv")
+        if r["controller"] == f"flc_tuned.{record['winner']}"
+    ]
+    alone = [float(r["cost"]) for r in _rows(base / "alone" / "history.csv")]
+    np.testing.assert_allclose(kept, alone, rtol=2e-5)
+    screened_params = json.loads((base / "screen" / "params.json").read_text())["flc_tuned"]
+    alone_params = json.loads((base / "alone" / "params.json").read_text())["flc_tuned"]
+    for group in ("centres", "widths", "rule_outputs", "output_gain", "input_scaling"):
+        got = jax.tree_util.tree_leaves(screened_params["params"][group])
+        want = jax.tree_util.tree_leaves(alone_params["params"][group])
+        np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6, err_msg=group)
+    assert not (base / "alone" / "screen.json").exists()
+
+
+def test_an_interrupted_screen_resumes_to_the_uninterrupted_result(screened):
+    base, record = screened
+    resumed = json.loads((base / "resumed" / "screen.json").read_text())["flc_tuned"]
+    assert resumed == record
+    columns = ("controller", "step", "cost", "grad_norm")
+    for name in ("screen.csv", "history.csv"):
+        want = [[r[c] for c in columns] for r in _rows(base / "screen" / name)]
+        got = [[r[c] for c in columns] for r in _rows(base / "resumed" / name)]
+        assert got == want, name
