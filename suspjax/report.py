@@ -123,7 +123,8 @@ def _screen_lines(name: str, screen: dict) -> list[str]:
         f"input {screen['input']}'s membership sets at σ = {screen['sigma']:g}, each tuned "
         f"for {screen['steps']} steps on the same training roads "
         f"({screen['simulations']} training simulations in all), ranked by the mean training "
-        f"cost over steps {lo}–{hi - 1}; every start's history is in screen.csv.",
+        f"cost over steps {lo}–{hi - 1} (the table above and history.csv show the kept "
+        "start's steps alone; every start's history is in screen.csv).",
         "",
         "| start | narrowed sets | mean training cost, ranked steps | last step's cost |",
         "|---|---|---|---|",
@@ -131,11 +132,10 @@ def _screen_lines(name: str, screen: dict) -> list[str]:
     for start in screen["starts"]:
         mark = " (kept)" if start["label"] == screen["winner"] else ""
         sets = ", ".join(str(j) for j in start["narrowed"]) or "none (the seed)"
-        final = start["final_cost"]
-        lines.append(
-            f"| {start['label']}{mark} | {sets} | {start['window_cost']:.4f} | "
-            f"{'–' if final is None else f'{final:.4f}'} |"
+        ranked, final = (
+            "–" if v is None else f"{v:.4f}" for v in (start["window_cost"], start["final_cost"])
         )
+        lines.append(f"| {start['label']}{mark} | {sets} | {ranked} | {final} |")
     return lines
 
 

@@ -35,6 +35,14 @@ from suspjax.controllers import fuzzy
 from suspjax.parameterise import Tunable
 
 
+class StartError(ValueError):
+    """A screen that does not fit its seed; ``key`` is the ``screen`` key at fault."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+
+
 class Start(NamedTuple):
     """One start of a screen.
 
@@ -67,25 +75,35 @@ def narrowed_starts(
     membership sets at ``σ = sigma`` (scaled-input units), as raw points of ``tunable``
     (:func:`suspjax.parameterise.fuzzy_tunable`'s, of the seed ``params``).
 
-    Raises ``ValueError`` naming what is allowed when ``input`` or ``sets`` does not fit
-    the seed or ``sigma`` is not positive.
+    Raises :class:`StartError` (a ``ValueError``; its ``key`` the ``screen`` key at fault)
+    naming what is allowed when ``input`` or ``sets`` does not fit the seed, ``sigma`` is
+    not positive, or the input has a set of width 0 (``0 · exp(raw)`` cannot be narrowed).
     """
     widths = fuzzy_params_of(params).widths
     if not 0 <= input < len(widths):
-        raise ValueError(f"input {input}: the seed has inputs 0 to {len(widths) - 1}")
+        raise StartError("input", f"input {input}: the seed has inputs 0 to {len(widths) - 1}")
     seed_widths = np.abs(np.asarray(widths[input], dtype=float))
     n_sets = len(seed_widths)
     if not 1 <= sets <= n_sets:
-        raise ValueError(f"sets {sets}: input {input} has {n_sets} sets (allowed: 1 to {n_sets})")
+        raise StartError(
+            "sets", f"sets {sets}: input {input} has {n_sets} sets (allowed: 1 to {n_sets})"
+        )
     if not sigma > 0:
-        raise ValueError(f"sigma {sigma}: allowed: > 0")
+        raise StartError("sigma", f"sigma {sigma}: allowed: > 0")
+    if not np.all(seed_widths > 0):
+        zero = [int(j) for j in np.flatnonzero(~(seed_widths > 0))]
+        raise StartError(
+            "input",
+            f"input {input}: its sets {zero} have width 0 in the seed, and a width "
+            "σ_seed·exp(raw) of 0 cannot be narrowed; allowed: an input whose widths are > 0",
+        )
     raw_widths = tunable.raw["widths"]
     starts = [Start("seed", tunable.raw, ())]
     for combo in itertools.combinations(range(n_sets), sets):
         row = raw_widths[input]
         for j in combo:
             # the raw width of a set at sigma in the seed's parameterisation σ_seed·exp(raw)
-            row = row.at[j].set(jnp.log(sigma / max(seed_widths[j], 1e-30)).astype(row.dtype))
+            row = row.at[j].set(jnp.log(sigma / seed_widths[j]).astype(row.dtype))
         new_widths = tuple(row if i == input else w for i, w in enumerate(raw_widths))
         label = "sets_" + "_".join(str(j) for j in combo)
         starts.append(Start(label, {**tunable.raw, "widths": new_widths}, combo))
@@ -95,9 +113,10 @@ def narrowed_starts(
 def window_costs(histories: list[list[dict]], rank_over: int) -> tuple[list[float], range]:
     """Each history's mean training cost over the same last ``rank_over`` steps.
 
-    The window is the last ``rank_over`` steps that every history has (a start that stopped
-    early on a plateau shortens it for all), so each start is scored on the same roads. A
-    start with a non-finite cost in the window scores ``inf``.
+    The window is the last ``rank_over`` steps that every history has (suspjax.tune runs
+    every start to its steps, with no plateau stop, so they all have them), so each start
+    is scored on the same roads. A start with a non-finite cost in the window scores
+    ``inf``.
 
     Returns:
         ``(costs, steps)``: one mean per history, and the window's step indices.
@@ -113,4 +132,4 @@ def window_costs(histories: list[list[dict]], rank_over: int) -> tuple[list[floa
     return costs, steps
 
 
-__all__ = ["Start", "fuzzy_params_of", "narrowed_starts", "window_costs"]
+__all__ = ["Start", "StartError", "fuzzy_params_of", "narrowed_starts", "window_costs"]

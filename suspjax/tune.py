@@ -140,7 +140,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     dt, dtype, key = setup.dt, setup.dtype, setup.key
     sample_roads, cost, opt = setup.sample_roads, setup.cost, setup.optimiser
 
-    histories, tuned, tuned_info, screens = {}, [], {}, {}
+    histories, tuned, tuned_info, screens, screen_histories = {}, [], {}, {}, {}
     ckpt_dir = out / "checkpoints"
     for item, (name, seed, tunable, own, starts) in zip(tcfg["tune"], prepared, strict=True):
         free = tunable.free
@@ -176,8 +176,9 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
             )
             if result is not None:
                 screens[name] = record
+                screen_histories.update(start_histories)
                 write_json(out / "screen.json", screens)
-                write_atomic(out / "screen.csv", _history_csv(start_histories))
+                write_atomic(out / "screen.csv", _history_csv(screen_histories))
         if result is None or result.stopped == "stop_after":
             return 130
         histories[name] = result.history
@@ -249,7 +250,7 @@ def _prepare(i: int, item: dict, by_name: dict, model, vehicle, dtype):
 
     from suspjax.config import ConfigError
     from suspjax.parameterise import family_groups, make_tunable
-    from suspjax.screen import narrowed_starts
+    from suspjax.screen import StartError, narrowed_starts
 
     seed = by_name[item["controller"]]
     name = item["name"] or f"{seed.name}_tuned"
@@ -277,10 +278,9 @@ def _prepare(i: int, item: dict, by_name: dict, model, vehicle, dtype):
                 sets=screen["sets"],
                 sigma=screen["sigma"],
             )
-        except ValueError as err:
-            key = "sets" if str(err).startswith("sets") else "input"
+        except StartError as err:
             raise ConfigError(
-                f"tuning.tune[{i}].screen.{key}", screen[key], f"{err} ({seed.name!r})"
+                f"tuning.tune[{i}].screen.{err.key}", screen[err.key], f"{err} ({seed.name!r})"
             ) from None
     return name, seed, tunable, own, starts
 
@@ -294,7 +294,11 @@ def _run_screen(name, tunable, starts, build_loss, sampler, opt, screen, train, 
     from suspjax.screen import window_costs
     from suspjax.tuning import make_stepper, tune
 
-    spec = opt._replace(steps=screen["steps"] or opt.steps)
+    steps = screen["steps"] or opt.steps
+    # Every start runs all its steps (no plateau stop): the ranked window is then the same
+    # last steps, on the same roads, for every start, and a start that starts far worse
+    # (the narrowed ones begin at 9-31 on front_axle) is not ranked before it has come down.
+    spec = opt._replace(steps=steps, patience=steps)
     # One compiled step for every start where the narrowed group is free; the loss holds
     # the fixed groups, so with widths fixed each start needs a loss (and compile) of its own.
     shared = "widths" in tunable.free
@@ -323,6 +327,7 @@ def _run_screen(name, tunable, starts, build_loss, sampler, opt, screen, train, 
         sum(int(sum(row.get("evaluations", 1) or 1 for row in r.history)) for r in results)
         * train["batch"]
     )
+    finite = lambda x: float(x) if np.isfinite(x) else None  # noqa: E731  (JSON: null)
     record = {
         "input": screen["input"],
         "sets": screen["sets"],
@@ -336,8 +341,8 @@ def _run_screen(name, tunable, starts, build_loss, sampler, opt, screen, train, 
             {
                 "label": start.label,
                 "narrowed": list(start.narrowed),
-                "window_cost": cost_,
-                "final_cost": float(r.history[-1]["cost"]) if r.history else None,
+                "window_cost": finite(cost_),
+                "final_cost": finite(r.history[-1]["cost"]) if r.history else None,
                 "steps": len(r.history),
                 "stopped": r.stopped,
             }

@@ -20,7 +20,7 @@ from suspjax.models import front_axle
 from suspjax.parameterise import FAMILY_GROUPS, make_tunable
 from suspjax.params_file import to_json
 from suspjax.schema import ConfigError
-from suspjax.screen import narrowed_starts, window_costs
+from suspjax.screen import StartError, narrowed_starts, window_costs
 
 SIGMA = 0.03  # m: the narrowed sets' width
 
@@ -90,15 +90,20 @@ def test_narrowed_starts_set_the_named_sets_and_nothing_else(seed_width):
 def test_narrowed_starts_refuse_what_does_not_fit_the_seed():
     seed = _seed()
     tunable = make_tunable({"type": "fuzzy"}, seed, front_axle(), FAMILY_GROUPS["fuzzy"])
-    for options, message in (
-        ({"input": 2, "sets": 2, "sigma": SIGMA}, "the seed has inputs 0 to 1"),
-        ({"input": 0, "sets": 6, "sigma": SIGMA}, "allowed: 1 to 5"),
-        ({"input": 0, "sets": 1, "sigma": 0.0}, "allowed: > 0"),
+    for options, key, message in (
+        ({"input": 2, "sets": 2, "sigma": SIGMA}, "input", "the seed has inputs 0 to 1"),
+        ({"input": 0, "sets": 6, "sigma": SIGMA}, "sets", "allowed: 1 to 5"),
+        ({"input": 0, "sets": 1, "sigma": 0.0}, "sigma", "allowed: > 0"),
     ):
-        with pytest.raises(ValueError, match=message):
+        with pytest.raises(StartError, match=message) as info:
             narrowed_starts(tunable, seed, **options)
+        assert info.value.key == key
     with pytest.raises(ValueError, match="need a fuzzy seed"):
         narrowed_starts(tunable, (), input=0, sets=1, sigma=SIGMA)
+    zero = _seed(widths=(np.array([1.0, 0.0, 1.0, 1.0, 1.0], np.float32), np.ones(5, np.float32)))
+    with pytest.raises(StartError, match=r"its sets \[1\] have width 0") as info:
+        narrowed_starts(tunable, zero, input=0, sets=1, sigma=SIGMA)
+    assert info.value.key == "input"
 
 
 def test_window_costs_compare_the_same_last_steps():
@@ -189,14 +194,23 @@ def screened(tmp_path_factory):
         "type": "fuzzy",
         "params_from": {"file": str(base / "seed.json"), "controller": "winner"},
     }
-    alone["tuning"]["tune"] = [{"controller": "flc"}]
+    # ... beside two more screened items of one start each (the seed and all five sets
+    # narrowed), whose starts screen.json and screen.csv must both keep.
+    one_start = {"sigma": SIGMA, "sets": 5, "steps": 2, "rank_over": 1}
+    alone["tuning"]["tune"] = [
+        {"controller": "flc"},
+        {"controller": "flc", "name": "flc_a", "screen": one_start},
+        {"controller": "flc", "name": "flc_b", "screen": one_start},
+    ]
     alone["tuning"]["optimiser"]["steps"] = record["steps"]
     assert run(load_config(alone), base / "alone") == 0
     # The screen interrupted in its first start (as a Ctrl-C would, after a checkpoint),
-    # then resumed.
-    assert run(load_config(copy.deepcopy(SMALL)), base / "resumed", stop_after=2) == 130
+    # resumed and interrupted again in its second (the first then finished), then resumed.
+    small = lambda: load_config(copy.deepcopy(SMALL))  # noqa: E731
+    assert run(small(), base / "resumed", stop_after=2) == 130
     assert not (base / "resumed" / "screen.json").exists()
-    assert run(load_config(copy.deepcopy(SMALL)), base / "resumed", resume=True) == 0
+    assert run(small(), base / "resumed", resume=True, stop_after=3) == 130
+    assert run(small(), base / "resumed", resume=True) == 0
     return base, record
 
 
@@ -231,12 +245,17 @@ def test_a_start_is_the_tuner_from_a_seed_with_those_widths(screened):
     raw values shifted), follows the tuner started from a seed with those widths: the same
     training costs and tuned parameters, to float32 rounding."""
     base, record = screened
+    assert record["winner"] != "seed"  # (the seed's start is the seed itself)
     kept = [
         float(r["cost"])
         for r in _rows(base / "screen" / "screen.csv")
         if r["controller"] == f"flc_tuned.{record['winner']}"
     ]
-    alone = [float(r["cost"]) for r in _rows(base / "alone" / "history.csv")]
+    alone = [
+        float(r["cost"])
+        for r in _rows(base / "alone" / "history.csv")
+        if r["controller"] == "flc_tuned"
+    ]
     np.testing.assert_allclose(kept, alone, rtol=2e-5)
     screened_params = json.loads((base / "screen" / "params.json").read_text())["flc_tuned"]
     alone_params = json.loads((base / "alone" / "params.json").read_text())["flc_tuned"]
@@ -244,7 +263,11 @@ def test_a_start_is_the_tuner_from_a_seed_with_those_widths(screened):
         got = jax.tree_util.tree_leaves(screened_params["params"][group])
         want = jax.tree_util.tree_leaves(alone_params["params"][group])
         np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6, err_msg=group)
-    assert not (base / "alone" / "screen.json").exists()
+    # the alone run's two screened items, both in screen.json and screen.csv
+    screens = json.loads((base / "alone" / "screen.json").read_text())
+    assert sorted(screens) == ["flc_a", "flc_b"]
+    labels = {r["controller"] for r in _rows(base / "alone" / "screen.csv")}
+    assert labels == {f"{n}.{s}" for n in ("flc_a", "flc_b") for s in ("seed", "sets_0_1_2_3_4")}
 
 
 def test_an_interrupted_screen_resumes_to_the_uninterrupted_result(screened):
