@@ -20,11 +20,13 @@ metrics.json instead (the simulations stay ``RUN``'s). A tune run with another
 is drawn from it too); run 38 scored every stream's FLC on the config's scale in one run
 (``tuning.tune`` empty, each FLC loaded by ``params_from``) and reads the targets there.
 
-A summary row per folder gives its batch, its budget over the target's simulations, how
+A summary row per folder (and one more for the folders of each batch and budget together,
+"pooled": a run split by ``--seeds``) gives its batch, its budget over the target's simulations, how
 many seeds crossed, the median ratio over all seeds (a seed that never crossed counts as
-above every one that did: the median is a bound, ``≥ budget ratio``, when fewer than half
-crossed), and how many seeds are as low at 10×. docs/PERFORMANCE.md's run 38 reads these
-tables.
+above every one that did, at least the budget ratio: the median is then a lower bound,
+``≥ budget ratio`` when fewer than half crossed, ``≥`` the mean of the last crossing and the
+budget ratio when exactly half did), and how many seeds are as low at 10×.
+docs/PERFORMANCE.md's run 38 reads these tables.
 
     python benchmarks/screen_vs_cma.py RUN NAME CMA [CMA ...] [--heldout-from DIR ENTRY]
 """
@@ -62,8 +64,16 @@ def read(cma_dir: Path, cost: float, simulations: int) -> tuple[list[dict], dict
     """Per-seed rows and the summary row of one derivative_free.py run."""
     data = json.loads((cma_dir / "derivative_free.json").read_text())
     batch = data["options"].get("train_batch") or 16
+    return summarise(str(cma_dir), batch, data["seeds"], cost, simulations)
+
+
+def summarise(
+    label: str, batch: int, seeds: list[dict], cost: float, simulations: int
+) -> tuple[list[dict], dict]:
+    """Per-seed rows and the summary row of CMA-ES seeds run at ``batch`` roads."""
+    cma_dir = label
     rows, ratios = [], []
-    for seed in data["seeds"]:
+    for seed in seeds:
         history = seed["history"]
         crossed = first_reaching(history, cost)
         budget = seed["simulations_run"]
@@ -88,8 +98,12 @@ def read(cma_dir: Path, cost: float, simulations: int) -> tuple[list[dict], dict
     ordered = sorted(ratios, key=lambda r: float("inf") if r is None else r)
     n = len(ordered)
     middle = ordered[(n - 1) // 2 : n // 2 + 1]  # one or two values
-    if any(r is None for r in middle):
+    if all(r is None for r in middle):
         median = f"≥ {budget_ratio:.2f}×"  # fewer than half crossed within the budget
+    elif any(r is None for r in middle):
+        # exactly half crossed: the mean of the last crossing and one at least the budget
+        known = next(r for r in middle if r is not None)
+        median = f"≥ {(known + budget_ratio) / 2:.2f}×"
     else:
         median = f"{sum(middle) / len(middle):.2f}×"
     known = [r["at"] for r in rows if r["at"] is not None]
@@ -139,11 +153,20 @@ def main():
     print(
         f"{run} {name}: held-out cost {cost:.4f}{scored} with {simulations} simulations ({how})\n"
     )
-    all_rows, summaries = [], []
+    all_rows, summaries, groups = [], [], {}
     for d in dirs:
         rows, summary = read(d, cost, simulations)
         all_rows += rows
         summaries.append(summary)
+        data = json.loads((d / "derivative_free.json").read_text())
+        budget = data["options"].get("cma_budget") or data["budget_simulations"]
+        groups.setdefault((summary["batch"], budget), []).append((d, data["seeds"]))
+    # Runs of other seeds at one batch and budget (a run split by --seeds) read together too.
+    for (batch, _), runs in groups.items():
+        if len(runs) > 1:
+            label = "pooled: " + " + ".join(str(d) for d, _ in runs)
+            seeds = [seed for _, run_seeds in runs for seed in run_seeds]
+            summaries.append(summarise(label, batch, seeds, cost, simulations)[1])
     print(
         table(
             summaries,

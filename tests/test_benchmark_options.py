@@ -549,3 +549,36 @@ def test_the_screen_reader_counts_a_screens_simulations_and_refuses_what_it_cann
     ):
         out = _run("screen_vs_cma.py", *argv)
         assert out.returncode == 1 and message in out.stderr, out.stderr
+
+
+def test_the_screen_reader_pools_the_runs_of_one_batch_and_budget():
+    """Run 38's CMA-ES at 2 roads ran as two runs of five seeds; the reader's pooled row
+    gives the crossings and median of all ten, recomputed here from the JSON histories."""
+    import json
+
+    runs = [f"results/run38/cma2_long_{half}" for half in "ab"]
+    out = _run(
+        "screen_vs_cma.py",
+        *("results/run38/screen/seed0/out", "flc_screened", *runs),
+        *("--heldout-from", "results/run38/heldout/out", "screen_seed0_flc_screened"),
+    )
+    assert out.returncode == 0, out.stderr
+    metrics = json.loads(
+        (BENCHMARKS / "results" / "run38" / "heldout" / "out" / "metrics.json").read_text()
+    )
+    target = metrics["screen_seed0_flc_screened"]["iso_c_heldout"]["cost"]
+    crossings = []
+    for run in runs:
+        for seed in json.loads((BENCHMARKS / run / "derivative_free.json").read_text())["seeds"]:
+            hit = [h["simulations"] for h in seed["history"] if h["heldout_cost"] <= target]
+            crossings.append(hit[0] / 10560 if hit else float("inf"))
+    assert len(crossings) == 10
+    budget = 110400 / 10560  # a seed that never crossed: at least this
+    ordered = sorted(min(c, budget) for c in crossings)
+    median = (ordered[4] + ordered[5]) / 2
+    row = next(line for line in out.stdout.splitlines() if line.startswith("| pooled:"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    reached = sum(c < float("inf") for c in crossings)
+    assert cells[3] == f"{reached} of 10"
+    bound = sorted(crossings)[5] == float("inf")  # the upper middle seed never crossed
+    assert cells[5] == ("≥ " if bound else "") + f"{median:.2f}×"
