@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import csv
 import json
+import operator
 import re
+import statistics
 import sys
 from pathlib import Path
 
@@ -163,6 +165,48 @@ def tune_rows(d: Path) -> list[dict]:
     return out
 
 
+def screen_rows(d: Path) -> list[dict]:
+    """A screened tune run's starts (screen.json, screen.csv): each start's ranked cost over
+    the kept one's, its tuning's wall time, and over the ranked window the step-to-step
+    (sample) standard deviation of its training cost and of its paired difference from the
+    seed start's (the noise the ranking has to see through); the plain ``flc_tuned``'s wall
+    time where the run has one."""
+    screens = json.loads((d / "screen.json").read_text())
+    walls: dict[str, float] = {}
+    costs: dict[str, dict[int, float]] = {}
+    with (d / "screen.csv").open(newline="") as f:
+        for row in csv.DictReader(f):
+            walls[row["controller"]] = float(row["wall_time"])  # the start's last step's
+            costs.setdefault(row["controller"], {})[int(row["step"])] = float(row["cost"])
+    out = []
+    for name, screen in screens.items():
+        lo, hi = screen["window"]
+        kept = next(x for x in screen["starts"] if x["label"] == screen["winner"])
+        seed = [costs[f"{name}.seed"][k] for k in range(lo, hi)]
+        for start in screen["starts"]:
+            label = f"{name}.{start['label']}"
+            window = [costs[label][k] for k in range(lo, hi)]
+            ranked = start["window_cost"]
+            out.append(
+                {
+                    "start": label + (" (kept)" if start is kept else ""),
+                    "above": None
+                    if ranked is None or kept["window_cost"] is None
+                    else f"{ranked - kept['window_cost']:+.4f}",
+                    "wall": walls[label],
+                    "sd": f"{statistics.stdev(window):.4f}",
+                    "paired_sd": f"{statistics.stdev(map(operator.sub, window, seed)):.4f}",
+                }
+            )
+        labels = [f"{name}.{x['label']}" for x in screen["starts"]]
+        out.append({"start": f"{name}: every start", "wall": sum(walls[x] for x in labels)})
+    with (d / "history.csv").open(newline="") as f:
+        plain = [float(r["wall_time"]) for r in csv.DictReader(f) if r["controller"] == "flc_tuned"]
+    if plain and "flc_tuned" not in screens:
+        out.append({"start": "flc_tuned (no screen, history.csv)", "wall": plain[-1]})
+    return out
+
+
 def main():
     s = setup_config()
     saved = {}
@@ -179,6 +223,20 @@ def main():
                 ("last_steps", f"training cost, last {LAST_STEPS} steps, minus flc_tuned's"),
             ]
             print(table(tune_rows(d), columns))
+            if (d / "screen.json").is_file():
+                print()
+                print(
+                    table(
+                        screen_rows(d),
+                        [
+                            ("start", "screen's start"),
+                            ("above", "ranked cost minus the kept start's"),
+                            ("wall", "its tuning's wall time (s)"),
+                            ("sd", "training cost's s.d., ranked steps"),
+                            ("paired_sd", "s.d. of its difference from the seed start's"),
+                        ],
+                    )
+                )
             continue
         run = json.loads((d / "basins.json").read_text())
         for r in run["controllers"]:

@@ -28,7 +28,13 @@ above every one that did, at least the budget ratio: the median is then a lower 
 budget ratio when exactly half did), and how many seeds are as low at 10×.
 docs/PERFORMANCE.md's run 38 reads these tables.
 
+``--prefix-of EARLIER``: each seed of a CMA run at ``EARLIER``'s batch also says whether its
+held-out scores begin with ``EARLIER``'s same seed's, bit for bit (CMA-ES is deterministic:
+a longer budget repeats a shorter run), and its lowest score within ``EARLIER``'s
+simulations.
+
     python benchmarks/screen_vs_cma.py RUN NAME CMA [CMA ...] [--heldout-from DIR ENTRY]
+        [--prefix-of EARLIER]
 """
 
 from __future__ import annotations
@@ -60,18 +66,33 @@ def target_of(run: Path, name: str) -> tuple[float, int, str]:
     return cost, int(entry["steps"]) * int(batch), f"{entry['steps']} steps × {batch} roads"
 
 
-def read(cma_dir: Path, cost: float, simulations: int) -> tuple[list[dict], dict]:
-    """Per-seed rows and the summary row of one derivative_free.py run."""
-    data = json.loads((cma_dir / "derivative_free.json").read_text())
-    batch = data["options"].get("train_batch") or 16
-    return summarise(str(cma_dir), batch, data["seeds"], cost, simulations)
+def batch_of(data: dict) -> int:
+    """A derivative_free.json's training roads per candidate (16 before --train-batch)."""
+    return data["options"].get("train_batch") or 16
+
+
+def prefix_rows(data: dict, earlier: dict) -> dict[int, dict]:
+    """seed -> whether its held-out scores begin with ``earlier``'s same seed's, bit for
+    bit, and its lowest score within ``earlier``'s simulations (a longer run of the same
+    deterministic CMA-ES repeats the shorter one)."""
+    before = {seed["seed"]: seed["history"] for seed in earlier["seeds"]}
+    out = {}
+    for seed in data["seeds"]:
+        old = before.get(seed["seed"])
+        if old is None:
+            continue
+        new = seed["history"][: len(old)]
+        out[seed["seed"]] = {
+            "repeats": [h["heldout_cost"] for h in new] == [h["heldout_cost"] for h in old],
+            "lowest_then": f"{min(h['heldout_cost'] for h in new):.4f}",
+        }
+    return out
 
 
 def summarise(
     label: str, batch: int, seeds: list[dict], cost: float, simulations: int
 ) -> tuple[list[dict], dict]:
     """Per-seed rows and the summary row of CMA-ES seeds run at ``batch`` roads."""
-    cma_dir = label
     rows, ratios = [], []
     for seed in seeds:
         history = seed["history"]
@@ -85,7 +106,7 @@ def summarise(
             at = bool(scores) and scores[-1] <= cost
         rows.append(
             {
-                "folder": str(cma_dir),
+                "folder": label,
                 "seed": seed["seed"],
                 "budget": budget,
                 "crossed": crossed,
@@ -108,7 +129,7 @@ def summarise(
         median = f"{sum(middle) / len(middle):.2f}×"
     known = [r["at"] for r in rows if r["at"] is not None]
     summary = {
-        "folder": str(cma_dir),
+        "folder": label,
         "batch": batch,
         "budget_ratio": f"{budget_ratio:.2f}×",
         "crossed": f"{sum(r is not None for r in ratios)} of {n}",
@@ -121,6 +142,13 @@ def summarise(
 
 def main():
     args = sys.argv[1:]
+    earlier = None
+    if "--prefix-of" in args:
+        at = args.index("--prefix-of")
+        if len(args) < at + 2 or not (Path(args[at + 1]) / "derivative_free.json").is_file():
+            raise SystemExit("--prefix-of needs a folder with a derivative_free.json")
+        earlier = json.loads((Path(args[at + 1]) / "derivative_free.json").read_text())
+        args = args[:at] + args[at + 2 :]
     heldout_from = None
     if "--heldout-from" in args:
         at = args.index("--heldout-from")
@@ -155,10 +183,14 @@ def main():
     )
     all_rows, summaries, groups = [], [], {}
     for d in dirs:
-        rows, summary = read(d, cost, simulations)
+        data = json.loads((d / "derivative_free.json").read_text())
+        rows, summary = summarise(str(d), batch_of(data), data["seeds"], cost, simulations)
+        if earlier is not None and batch_of(earlier) == batch_of(data):
+            prefix = prefix_rows(data, earlier)
+            for row in rows:
+                row.update(prefix.get(row["seed"], {}))
         all_rows += rows
         summaries.append(summary)
-        data = json.loads((d / "derivative_free.json").read_text())
         budget = data["options"].get("cma_budget") or data["budget_simulations"]
         groups.setdefault((summary["batch"], budget), []).append((d, data["seeds"]))
     # Runs of other seeds at one batch and budget (a run split by --seeds) read together too.
@@ -193,6 +225,14 @@ def main():
                 ("crossed", "first crossing (simulations)"),
                 ("ratio", "ratio"),
                 ("at", "as low at 10×"),
+                *(
+                    [
+                        ("repeats", "repeats --prefix-of's run"),
+                        ("lowest_then", "lowest within its budget"),
+                    ]
+                    if earlier is not None
+                    else []
+                ),
             ],
         )
     )

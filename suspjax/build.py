@@ -291,12 +291,17 @@ def _lqr_params(spec: dict, model: Model, vehicle: Any, path: str):
     return lqr.LQRParams(lqr.lqr_gain(model, vehicle, *w))
 
 
+def simulation_dtype(sim: dict):
+    """``jnp.float64`` or ``jnp.float32``: a validated ``simulation`` section's ``dtype``."""
+    return jnp.float64 if sim["dtype"] == "float64" else jnp.float32
+
+
 def build_all(cfg: dict):
     """Model, vehicle, scenarios and controllers of a validated simulate config."""
     model, vehicle = build_model(cfg["model"])
     sim = cfg["simulation"]
     check_time_step(model, vehicle, sim["dt"])
-    dtype = jnp.float64 if sim["dtype"] == "float64" else jnp.float32
+    dtype = simulation_dtype(sim)
     scenarios = [
         build_scenario(s, model, sim["duration"], sim["dt"], dtype, vehicle)
         for s in cfg["scenarios"]

@@ -1005,32 +1005,36 @@ def _check_tuning(cfg: dict) -> None:
                     raise ConfigError(
                         f"{path}.free[{j}]", g, f"allowed for {spec['type']}: {', '.join(groups)}"
                     )
-        screen = item["screen"]
-        if screen["sigma"] is not None and spec["type"] != "fuzzy":
-            raise ConfigError(
-                f"{path}.screen.sigma",
-                screen["sigma"],
-                f"a screen narrows fuzzy membership sets; {item['controller']!r} is "
-                f"{spec['type']}: use null",
-            )
-        steps = screen["steps"] or cfg["tuning"]["optimiser"]["steps"]
-        if screen["sigma"] is not None and steps <= cfg["tuning"]["optimiser"]["warmup_steps"]:
-            raise ConfigError(
-                f"{path}.screen.steps",
-                steps,
-                "must be > tuning.optimiser.warmup_steps "
-                f"({cfg['tuning']['optimiser']['warmup_steps']})",
-            )
-        if screen["sigma"] is not None and screen["rank_over"] > steps:
-            raise ConfigError(
-                f"{path}.screen.rank_over",
-                screen["rank_over"],
-                f"at most the starts' steps ({steps})",
-            )
+        if item["screen"]["sigma"] is not None:
+            _check_screen(item, spec, opt, f"{path}.screen")
         tuned = item["name"] or f"{item['controller']}_tuned"
         if tuned in names:
             raise ConfigError(f"{path}.name", tuned, "must differ from every controller name")
         names.add(tuned)
+
+
+def _check_screen(item: dict, spec: dict, opt: dict, path: str) -> None:
+    """A ``tuning.tune[i].screen`` that screens: a fuzzy seed, steps past any warm-up, a
+    ranked window within them (the rest needs the built seed: suspjax.screen)."""
+    screen = item["screen"]
+    if spec["type"] != "fuzzy":
+        raise ConfigError(
+            f"{path}.sigma",
+            screen["sigma"],
+            f"a screen narrows fuzzy membership sets; {item['controller']!r} is "
+            f"{spec['type']}: use null",
+        )
+    steps = screen["steps"] or opt["steps"]
+    if steps <= opt["warmup_steps"]:
+        raise ConfigError(
+            f"{path}.steps",
+            steps,
+            f"must be > tuning.optimiser.warmup_steps ({opt['warmup_steps']})",
+        )
+    if screen["rank_over"] > steps:
+        raise ConfigError(
+            f"{path}.rank_over", screen["rank_over"], f"at most the starts' steps ({steps})"
+        )
 
 
 def _check_preview_robust(cfg: dict) -> None:

@@ -16,6 +16,8 @@ steps is lowest:
 * :func:`window_costs` — each start's mean training cost over the same last steps: every
   start trains on the same road stream (step ``k`` on the roads of ``fold_in(key, k)``), so
   over the same steps the starts are compared on the same roads.
+* :func:`tune_starts` — every start tuned (:func:`suspjax.tuning.tune`), the best kept, and
+  the screen's record: what ``python -m suspjax.tune`` runs for a screened item.
 
 Each start is a raw point of one :class:`~suspjax.parameterise.Tunable`: a narrowed set is
 the seed's width times ``exp(raw)`` with ``raw = log(sigma / seed width)``, the same
@@ -26,6 +28,7 @@ starts can share one compiled step.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
@@ -132,4 +135,98 @@ def window_costs(histories: list[list[dict]], rank_over: int) -> tuple[list[floa
     return costs, steps
 
 
-__all__ = ["Start", "StartError", "fuzzy_params_of", "narrowed_starts", "window_costs"]
+def tune_starts(
+    tunable: Tunable,
+    starts: list[Start],
+    build_loss: Callable[[Tunable], Callable],
+    sample_roads: Callable,
+    spec,
+    *,
+    rank_over: int,
+    batch: int,
+    label: str,
+    **tune_options,
+):
+    """Tune every start on the same road stream with ``spec`` (an
+    :class:`~suspjax.tuning.OptimiserSpec`; its steps each start's, its plateau test off)
+    and keep the one :func:`window_costs` ranks lowest.
+
+    Args:
+        tunable: the seed's tunable; ``starts`` are raw points of it
+            (:func:`narrowed_starts`).
+        build_loss: ``tunable -> loss`` (:func:`suspjax.tuning.make_loss` or the batched
+            core's). Where ``widths`` is free every start runs one loss and one compiled
+            step; else each start's loss holds its own fixed widths, and compiles its own.
+        sample_roads: ``key -> roads`` of the training batch.
+        rank_over: how many last steps rank the starts.
+        batch: training roads per step (for the simulations count).
+        label: the tuned controller's name; start ``s`` checkpoints as ``<label>.<s>``.
+        **tune_options: :func:`suspjax.tuning.tune`'s ``key``, ``vehicle``, ``out_dir``,
+            ``checkpoint_every``, ``resume``, ``stop_after``.
+
+    Returns:
+        ``(result, record, histories)``: the kept start's
+        :class:`~suspjax.tuning.TuneResult`, the screen's record (screen.json: window,
+        winner, training simulations, each start's ranked and last cost, null where not
+        finite) and ``{"<label>.<start>": history}``; ``(None, None, None)`` where
+        ``stop_after`` interrupted a start.
+    """
+    from suspjax.tuning import make_stepper, tune
+
+    # Every start runs all its steps (no plateau stop): the ranked window is then the same
+    # last steps, on the same roads, for every start, and a start that begins far worse
+    # (the narrowed ones, up to 31 on front_axle) is not ranked before it has come down.
+    spec = spec._replace(patience=spec.steps)
+    shared = "widths" in tunable.free
+    loss = build_loss(tunable) if shared else None
+    stepper = make_stepper(loss, spec, sample_roads, compiler_options="auto") if shared else None
+    results = []
+    for start in starts:
+        start_tunable = tunable._replace(raw=start.raw)
+        result = tune(
+            start_tunable,
+            loss if shared else build_loss(start_tunable),
+            sample_roads,
+            spec,
+            label=f"{label}.{start.label}",
+            stepper=stepper,
+            **tune_options,
+        )
+        if result.stopped == "stop_after":
+            return None, None, None
+        results.append(result)
+    costs, window = window_costs([r.history for r in results], rank_over)
+    best = int(np.argmin(costs))
+    # one closed-loop run of the batch per evaluation (L-BFGS's line search makes several)
+    evaluations = sum(row.get("evaluations", 1) for r in results for row in r.history)
+    finite = lambda x: float(x) if np.isfinite(x) else None  # noqa: E731  (JSON: null)
+    record = {
+        "steps": spec.steps,
+        "rank_over": rank_over,
+        "window": [window.start, window.stop],
+        "winner": starts[best].label,
+        "simulations": int(evaluations) * batch,
+        "starts": [
+            {
+                "label": start.label,
+                "narrowed": list(start.narrowed),
+                "window_cost": finite(cost),
+                "final_cost": finite(r.history[-1]["cost"]) if r.history else None,
+                "steps": len(r.history),
+                "stopped": r.stopped,
+            }
+            for start, r, cost in zip(starts, results, costs, strict=True)
+        ],
+    }
+    histories = {f"{label}.{s.label}": r.history for s, r in zip(starts, results, strict=True)}
+    return results[best], record, histories
+
+
+__all__ = [
+    "Start",
+    "StartError",
+    "fuzzy_params_of",
+    "narrowed_starts",
+    "tune_starts",
+    "window_costs",
+]

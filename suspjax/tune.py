@@ -107,13 +107,13 @@ def _check_resumable(cfg: dict, out: Path) -> None:
 def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = None) -> int:
     """The whole tune-evaluate-report job (see the module docstring); returns an exit code."""
     import jax
-    import jax.numpy as jnp
 
     from suspjax import robust as robust_lib
-    from suspjax.build import BuiltController, build_all
+    from suspjax.build import BuiltController, build_all, simulation_dtype
     from suspjax.evaluate import evaluate
     from suspjax.parameterise import VEHICLE_RATE_FAMILIES
     from suspjax.report import write_report
+    from suspjax.screen import tune_starts
     from suspjax.tune_setup import make_tuning_loss, tuning_setup
     from suspjax.tuning import tune
 
@@ -124,7 +124,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     by_name = {b.name: b for b in controllers}
     # Every item's tunable and screen starts before anything is written: a screen that does
     # not fit its seed is refused like any other bad value.
-    dtype = jnp.float64 if cfg["simulation"]["dtype"] == "float64" else jnp.float32
+    dtype = simulation_dtype(cfg["simulation"])
     prepared = [
         _prepare(i, item, by_name, model, vehicle, dtype)
         for i, item in enumerate(cfg["tuning"]["tune"])
@@ -171,10 +171,20 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
             result = tune(tunable, build_loss(tunable), sampler, opt, label=name, **options)
             record = None
         else:
-            result, record, start_histories = _run_screen(
-                name, tunable, starts, build_loss, sampler, opt, item["screen"], train, options
+            screen = item["screen"]
+            result, record, start_histories = tune_starts(
+                tunable,
+                starts,
+                build_loss,
+                sampler,
+                opt._replace(steps=screen["steps"] or opt.steps),
+                rank_over=screen["rank_over"],
+                batch=train["batch"],
+                label=name,
+                **options,
             )
             if result is not None:
+                record = {k: screen[k] for k in ("input", "sets", "sigma")} | record
                 screens[name] = record
                 screen_histories.update(start_histories)
                 write_json(out / "screen.json", screens)
@@ -283,74 +293,6 @@ def _prepare(i: int, item: dict, by_name: dict, model, vehicle, dtype):
                 f"tuning.tune[{i}].screen.{err.key}", screen[err.key], f"{err} ({seed.name!r})"
             ) from None
     return name, seed, tunable, own, starts
-
-
-def _run_screen(name, tunable, starts, build_loss, sampler, opt, screen, train, options):
-    """Tune every start (suspjax.screen) on the same road stream, for ``screen.steps``;
-    return the best start's result (None if interrupted by ``stop_after``), the screen's
-    record (screen.json) and every start's history (screen.csv)."""
-    import numpy as np
-
-    from suspjax.screen import window_costs
-    from suspjax.tuning import make_stepper, tune
-
-    steps = screen["steps"] or opt.steps
-    # Every start runs all its steps (no plateau stop): the ranked window is then the same
-    # last steps, on the same roads, for every start, and a start that starts far worse
-    # (the narrowed ones begin at 9-31 on front_axle) is not ranked before it has come down.
-    spec = opt._replace(steps=steps, patience=steps)
-    # One compiled step for every start where the narrowed group is free; the loss holds
-    # the fixed groups, so with widths fixed each start needs a loss (and compile) of its own.
-    shared = "widths" in tunable.free
-    loss = build_loss(tunable)
-    stepper = make_stepper(loss, spec, sampler, compiler_options="auto") if shared else None
-    results = []
-    for start in starts:
-        start_tunable = tunable._replace(raw=start.raw)
-        result = tune(
-            start_tunable,
-            loss if shared else build_loss(start_tunable),
-            sampler,
-            spec,
-            label=f"{name}.{start.label}",
-            stepper=stepper,
-            **options,
-        )
-        if result.stopped == "stop_after":
-            return None, None, None
-        results.append(result)
-    costs, window = window_costs([r.history for r in results], screen["rank_over"])
-    best = int(np.argmin(costs))
-    # Training simulations: one closed-loop run of the batch per evaluation (lbfgs's line
-    # search evaluates more than once per step).
-    simulations = (
-        sum(int(sum(row.get("evaluations", 1) or 1 for row in r.history)) for r in results)
-        * train["batch"]
-    )
-    finite = lambda x: float(x) if np.isfinite(x) else None  # noqa: E731  (JSON: null)
-    record = {
-        "input": screen["input"],
-        "sets": screen["sets"],
-        "sigma": screen["sigma"],
-        "steps": spec.steps,
-        "rank_over": screen["rank_over"],
-        "window": [window.start, window.stop],
-        "winner": starts[best].label,
-        "simulations": simulations,
-        "starts": [
-            {
-                "label": start.label,
-                "narrowed": list(start.narrowed),
-                "window_cost": finite(cost_),
-                "final_cost": finite(r.history[-1]["cost"]) if r.history else None,
-                "steps": len(r.history),
-                "stopped": r.stopped,
-            }
-            for start, r, cost_ in zip(starts, results, costs, strict=True)
-        ],
-    }
-    histories = {f"{name}.{s.label}": r.history for s, r in zip(starts, results, strict=True)}
-    return results[best], record, histories
 
 
 def _params_json(controllers, tuned_info, vehicle) -> dict:

@@ -21,7 +21,6 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
-import jax.numpy as jnp
 
 from suspjax.cost import CostReferences, CostSpec, CostWeights
 
@@ -121,6 +120,7 @@ def optimiser_spec(o: dict):
 
 def tuning_setup(cfg: dict, model, vehicle) -> TuningSetup:
     """Everything but the controllers that tuning a loaded ``cfg`` needs (module docstring)."""
+    from suspjax.build import simulation_dtype
     from suspjax.config import reference_roads
     from suspjax.controllers.passive import passive
     from suspjax.cost import references_from
@@ -128,7 +128,7 @@ def tuning_setup(cfg: dict, model, vehicle) -> TuningSetup:
 
     sim, tcfg = cfg["simulation"], cfg["tuning"]
     dt = sim["dt"]
-    dtype = jnp.float64 if sim["dtype"] == "float64" else jnp.float32
+    dtype = simulation_dtype(sim)
     train = tcfg["train_roads"]
     options = road_options(train, model, vehicle)
     sample_roads = road_sampler(train["duration"], dt, train["batch"], options, dtype)

@@ -370,8 +370,9 @@ def test_the_basins_reader_reads_a_hand_off_run_and_refuses_other_folders(tmp_pa
     script = str(BENCHMARKS / "basins_read.py")  # (with JAX: it rebuilds the parameters)
     saved = tmp_path / "params.json"
     tuned = BENCHMARKS / "results" / "run36" / "tune"  # a tune run's folder: its FLCs' sets
+    screened = BENCHMARKS / "results" / "run38" / "screen" / "seed0" / "out"  # and a screen
     out = subprocess.run(
-        [sys.executable, script, str(run), str(tuned), "--params-json", str(saved)],
+        [sys.executable, script, str(run), str(screened), str(tuned), "--params-json", str(saved)],
         capture_output=True,
         text=True,
         timeout=120,
@@ -393,6 +394,13 @@ def test_the_basins_reader_reads_a_hand_off_run_and_refuses_other_folders(tmp_pa
     )
     assert rows["flc_tuned"].endswith("| +0.0000 |")  # the reference itself
     assert rows["flc_cmaes"].endswith("| – |")  # loaded, not tuned: no history
+    # run 38's screen (screen.json, screen.csv): the kept start, its tuning's wall time, the
+    # ranked window's s.d. alone and paired with the seed start; every start's time together
+    assert rows["flc_screened.sets_2_3 (kept)"] == (
+        "| flc_screened.sets_2_3 (kept) | +0.0000 | 6.38 | 0.0405 | 0.0075 |"
+    )
+    assert rows["flc_screened.seed"].startswith("| flc_screened.seed | +0.0201 |")
+    assert rows["flc_screened: every start"] == "| flc_screened: every start | – | 63.2 | – | – |"
     # --params-json: every row's FLC, loadable by a config entry's params_from: the thesis
     # seed's row is the preset (through the Tunable and back), CMA-ES's end is not
     import json
@@ -532,6 +540,21 @@ def test_the_screen_reader_counts_a_screens_simulations_and_refuses_what_it_cann
     )
     assert out.returncode == 0, out.stderr
     assert "held-out cost 2.4424, scored as screen_seed1_flc_screened" in out.stdout
+    # --prefix-of: run 38's longer CMA-ES at 16 roads repeats run 31's seeds bit for bit
+    out = _run(
+        "screen_vs_cma.py",
+        *("results/run38/screen/seed0/out", "flc_screened", "results/run38/cma16"),
+        *("--prefix-of", "results/run31"),
+    )
+    assert out.returncode == 0, out.stderr
+    seeds = [
+        line for line in out.stdout.splitlines() if line.startswith("| results/run38/cma16 | ")
+    ]
+    seeds = [line for line in seeds if line.split(" | ")[2] == "110400"]  # per-seed rows
+    assert len(seeds) == 10 and all(
+        line.endswith(" | yes | " + line.split(" | ")[-1]) for line in seeds
+    )
+    assert seeds[6].endswith("| yes | 2.4490 |")  # seed 7's lowest within run 31's budget
     for argv, message in (
         (("results/run38/screen/seed0/out", "flc_screened"), "give RUN NAME CMA"),
         (("results/run38/screen/seed0/out", "nope", "results/run31"), "no controller 'nope'"),
