@@ -116,18 +116,22 @@ def narrowed_starts(
 def window_costs(histories: list[list[dict]], rank_over: int) -> tuple[list[float], range]:
     """Each history's mean training cost over the same last ``rank_over`` steps.
 
-    The window is the last ``rank_over`` steps that every history has (suspjax.tune runs
-    every start to its steps, with no plateau stop, so they all have them), so each start
-    is scored on the same roads. A start with a non-finite cost in the window scores
-    ``inf``.
+    The window is the last ``rank_over`` steps of the longest history: suspjax.tune runs
+    every start to its steps, with no plateau stop, so that is the screen's steps, and each
+    start is scored on the same roads. A start with a non-finite cost in the window scores
+    ``inf``, and so does one whose history ends before the window does (an L-BFGS start
+    that stopped on a non-finite step): ranked last, it cannot move the others' window.
 
     Returns:
         ``(costs, steps)``: one mean per history, and the window's step indices.
     """
-    n = min(len(h) for h in histories)
+    n = max(len(h) for h in histories)
     steps = range(max(n - rank_over, 0), n)
     costs = []
     for history in histories:
+        if len(history) < n:
+            costs.append(np.inf)
+            continue
         values = np.asarray([history[k]["cost"] for k in steps], dtype=float)
         costs.append(
             float(values.mean()) if values.size and np.all(np.isfinite(values)) else np.inf

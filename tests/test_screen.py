@@ -10,6 +10,7 @@ import json
 import math
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
@@ -17,7 +18,7 @@ import yaml
 from suspjax.config import load_config
 from suspjax.controllers import fuzzy
 from suspjax.models import front_axle
-from suspjax.parameterise import FAMILY_GROUPS, make_tunable
+from suspjax.parameterise import FAMILY_GROUPS, Tunable, make_tunable
 from suspjax.params_file import to_json
 from suspjax.schema import ConfigError
 from suspjax.screen import StartError, narrowed_starts, window_costs
@@ -108,12 +109,123 @@ def test_narrowed_starts_refuse_what_does_not_fit_the_seed():
 
 def test_window_costs_compare_the_same_last_steps():
     rows = lambda costs: [{"cost": c} for c in costs]  # noqa: E731
-    histories = [rows([9, 5, 3, 1]), rows([9, 2, 2]), rows([9, 1, math.nan])]
+    histories = [rows([9, 5, 3, 1]), rows([9, 2, 2, 2]), rows([9, 1, math.nan, 0]), rows([9, 0])]
     costs, steps = window_costs(histories, rank_over=2)
-    assert list(steps) == [1, 2]  # the shortest history has 3 steps
-    assert costs[:2] == [4.0, 2.0] and costs[2] == math.inf
-    costs, steps = window_costs(histories, rank_over=10)  # the whole common length
-    assert list(steps) == [0, 1, 2] and costs[0] == pytest.approx(17 / 3)
+    assert list(steps) == [2, 3]  # the screen's last two steps, whoever stopped early
+    # a NaN in the window, or a history that ends before it (an L-BFGS start stopped on a
+    # non-finite step), ranks last: it does not pull the others' window back to its length
+    assert costs == [2.0, 2.0, math.inf, math.inf]
+    costs, steps = window_costs(histories, rank_over=10)  # the whole length
+    assert list(steps) == [0, 1, 2, 3] and costs[0] == pytest.approx(18 / 4)
+
+
+def _toy_screen(free, optimiser="adam", warmup=0):
+    """tune_starts on a loss of two groups, ``widths`` (3,) and ``gain``: the cost is
+    ``|w - TARGET|² + (gain - 1)²`` plus the step's road noise, common to every start, and
+    NaN where ``w[2] > 2`` (start ``far``, which diverges from its first step)."""
+    from suspjax.screen import Start, tune_starts
+    from suspjax.tuning import TERMS, OptimiserSpec
+
+    target = np.array([0.4, 0.0, 0.0])
+    built = []
+
+    def build_loss(t):
+        fixed = {k: v for k, v in t.raw.items() if k not in t.free}
+        built.append(t)
+
+        def loss(free, roads):
+            r = {**fixed, **free}
+            w = r["widths"][0]
+            value = jnp.sum((w - target) ** 2) + (r["gain"] - 1.0) ** 2 + roads
+            value = jnp.where(w[2] > 2.0, jnp.nan, value)
+            return value, {name: value for name in TERMS}
+
+        return loss
+
+    raw = {"widths": (jnp.zeros(3),), "gain": jnp.asarray(0.0)}
+    tunable = Tunable(raw, free, lambda r, v: (v, r), ("widths", "gain"))
+    starts = [
+        Start("seed", raw, ()),
+        Start("near", {**raw, "widths": (jnp.asarray([0.45, 0.0, 0.0]),)}, (0,)),
+        Start("far", {**raw, "widths": (jnp.asarray([0.0, 0.0, 3.0]),)}, (2,)),
+        Start("off", {**raw, "widths": (jnp.asarray([1.5, 0.0, 0.0]),)}, (0,)),
+    ]
+    spec = OptimiserSpec(
+        name=optimiser, learning_rate=0.02, steps=6, patience=2, warmup_steps=warmup
+    )
+    result, record, histories = tune_starts(
+        tunable,
+        starts,
+        build_loss,
+        lambda key: 1e-3 * jax.random.uniform(key),
+        spec,
+        rank_over=3,
+        batch=2,
+        label="toy",
+        key=jax.random.PRNGKey(0),
+        vehicle=None,
+    )
+    return result, record, histories, starts, built
+
+
+@pytest.mark.parametrize("free", [("widths", "gain"), ("gain",)])
+def test_tune_starts_ranks_a_diverged_start_last_and_holds_fixed_widths(free):
+    """The screen's loop on a toy loss: the start nearest the minimum is kept, one that
+    diverges is written null (screen.json refuses inf), no plateau stop cuts a start short,
+    and with ``widths`` free every start runs one loss (one compiled step); with them fixed
+    each start builds its own loss, and the kept result holds its start's widths."""
+    result, record, histories, starts, built = _toy_screen(free)
+    assert record["winner"] == "near"
+    assert record["window"] == [3, 6] and record["simulations"] == 4 * 6 * 2
+    by_label = {s["label"]: s for s in record["starts"]}
+    assert by_label["far"]["window_cost"] is None and by_label["far"]["final_cost"] is None
+    assert all(s["steps"] == 6 for s in record["starts"])  # patience 2: off in a screen
+    json.dumps(record, allow_nan=False)
+    assert sorted(histories) == sorted(f"toy.{s.label}" for s in starts)
+    assert len(built) == (1 if "widths" in free else len(starts))
+    if "widths" not in free:
+        np.testing.assert_array_equal(np.asarray(result.raw["widths"][0]), [0.45, 0.0, 0.0])
+    else:  # the free widths moved from the start towards the target
+        assert abs(float(result.raw["widths"][0][0]) - 0.4) < 0.05
+    assert float(result.raw["gain"]) > 0.05
+
+
+def test_an_lbfgs_screen_counts_its_line_searches_and_a_stopped_start_ranks_last():
+    """With ``optimiser: lbfgs`` the diverged start stops at its first L-BFGS step (its
+    batch is fixed, so every later step would skip again); it ranks last instead of
+    shortening the others' window, and the simulations are every evaluation × the batch."""
+    result, record, histories, starts, _ = _toy_screen(("widths", "gain"), "lbfgs", warmup=1)
+    by_label = {s["label"]: s for s in record["starts"]}
+    assert by_label["far"]["stopped"] == "non_finite" and by_label["far"]["steps"] == 2
+    assert by_label["far"]["window_cost"] is None
+    # (L-BFGS solves the quadratic from every other start: they tie at its minimum)
+    assert record["window"] == [3, 6] and record["winner"] != "far"
+    assert all(s["window_cost"] < 1e-3 for s in record["starts"] if s["label"] != "far")
+    evaluations = sum(row["evaluations"] for h in histories.values() for row in h)
+    assert record["simulations"] == evaluations * 2 > 4 * 2 * 2
+
+
+def test_narrowed_starts_of_a_preview_wrapped_seed():
+    """A fuzzy seed with a road preview: the starts narrow the base FLC's sets and keep
+    the preview gains."""
+    from suspjax.controllers.preview import PreviewParams
+    from suspjax.parameterise import preview_tunable
+
+    seed = _seed()
+    gains = np.linspace(-1.0, 1.0, 4).astype(np.float32) * 1000.0
+    base = make_tunable({"type": "fuzzy"}, seed, front_axle(), FAMILY_GROUPS["fuzzy"])
+    free = FAMILY_GROUPS["fuzzy"] + ("preview",)
+    tunable = preview_tunable(base, gains, 0.01, free)
+    wrapped = PreviewParams(seed, jnp.asarray(gains))
+    starts = narrowed_starts(tunable, wrapped, input=0, sets=1, sigma=SIGMA)
+    assert len(starts) == 6
+    vehicle = front_axle().default_params()
+    for start in starts[1:]:
+        _, params = tunable.to_params(start.raw, vehicle)
+        expected = np.ones(5)
+        expected[list(start.narrowed)] = SIGMA
+        np.testing.assert_allclose(params.base.widths[0], expected, rtol=1e-6)
+        np.testing.assert_allclose(params.gains, gains, rtol=1e-6)
 
 
 @pytest.mark.parametrize(
