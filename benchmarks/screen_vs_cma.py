@@ -20,13 +20,17 @@ metrics.json instead (the simulations stay ``RUN``'s). A tune run with another
 is drawn from it too); run 38 scored every stream's FLC on the config's scale in one run
 (``tuning.tune`` empty, each FLC loaded by ``params_from``) and reads the targets there.
 
-A summary row per folder (and one more for the folders of each batch and budget together,
-"pooled": a run split by ``--seeds``) gives its batch, its budget over the target's simulations, how
-many seeds crossed, the median ratio over all seeds (a seed that never crossed counts as
-above every one that did, at least the budget ratio: the median is then a lower bound,
-``≥ budget ratio`` when fewer than half crossed, ``≥`` the mean of the last crossing and the
-budget ratio when exactly half did), and how many seeds are as low at 10×.
-docs/PERFORMANCE.md's run 38 reads these tables.
+A summary row per folder (and one more for the folders of each batch, start and budget
+together, "pooled": a run split by ``--seeds``) gives its batch, its budget over the
+target's simulations, how many seeds crossed, the median ratio over all seeds, and how many
+seeds are as low at 10×. A seed that never crossed counts as at least its own budget ratio,
+so the median is then a lower bound (``≥``) unless the middle seeds all crossed below every
+such bound: ``≥ budget ratio`` when fewer than half crossed, ``≥`` the mean of the last
+crossing and the budget ratio when exactly half did. Where one batch and start has runs of
+more than one budget (some seeds run again for longer), a "longest per seed" row reads each
+seed from its longest run, after checking that its held-out scores begin with every shorter
+run's, bit for bit (the reader refuses runs where they do not). docs/PERFORMANCE.md's runs
+38 and 39 read these tables.
 
 ``--prefix-of EARLIER``: each seed of a CMA run at ``EARLIER``'s batch also says whether its
 held-out scores begin with ``EARLIER``'s same seed's, bit for bit (CMA-ES is deterministic:
@@ -115,29 +119,70 @@ def summarise(
                 "at": at,
             }
         )
-    budget_ratio = min(r["budget"] for r in rows) / simulations
-    ordered = sorted(ratios, key=lambda r: float("inf") if r is None else r)
-    n = len(ordered)
-    middle = ordered[(n - 1) // 2 : n // 2 + 1]  # one or two values
-    if all(r is None for r in middle):
-        median = f"≥ {budget_ratio:.2f}×"  # fewer than half crossed within the budget
-    elif any(r is None for r in middle):
-        # exactly half crossed: the mean of the last crossing and one at least the budget
-        known = next(r for r in middle if r is not None)
-        median = f"≥ {(known + budget_ratio) / 2:.2f}×"
-    else:
-        median = f"{sum(middle) / len(middle):.2f}×"
+    # A seed that never crossed needs more than its own budget: that ratio is a lower bound
+    # on its ratio, and the median of the bounds one on the median, exact only where the
+    # middle seeds all crossed and no seed's bound falls below them.
+    values = [
+        r if r is not None else row["budget"] / simulations
+        for r, row in zip(ratios, rows, strict=True)
+    ]
+    order = sorted(range(len(values)), key=lambda i: values[i])
+    n = len(order)
+    middle = order[(n - 1) // 2 : n // 2 + 1]  # one or two seeds
+    top = max(values[i] for i in middle)
+    exact = all(ratios[i] is not None for i in middle) and all(
+        values[i] >= top for i in range(n) if ratios[i] is None
+    )
+    median = ("" if exact else "≥ ") + f"{sum(values[i] for i in middle) / len(middle):.2f}×"
+    budgets = sorted({r["budget"] for r in rows})
+    span = (budgets[0], budgets[-1]) if len(budgets) > 1 else budgets
+    budget_ratio = " – ".join(f"{b / simulations:.2f}×" for b in span)
+    ordered = sorted(r for r in ratios if r is not None)
     known = [r["at"] for r in rows if r["at"] is not None]
     summary = {
         "folder": label,
         "batch": batch,
-        "budget_ratio": f"{budget_ratio:.2f}×",
+        "budget_ratio": budget_ratio,
         "crossed": f"{sum(r is not None for r in ratios)} of {n}",
         "median": median,
-        "min": None if all(r is None for r in ratios) else f"{ordered[0]:.2f}×",
+        "min": f"{ordered[0]:.2f}×" if ordered else None,
         "at_10x": f"{sum(known)} of {len(known)}" if known else None,
     }
     return rows, summary
+
+
+def longest_groups(groups: dict) -> dict:
+    """``(batch, seed_from) -> {folder: seeds}`` of ``groups`` (keyed ``(batch, seed_from,
+    budget)``) where one batch and start has runs of more than one budget."""
+    runs, budgets = {}, {}
+    for (batch, start, budget), group in groups.items():
+        runs.setdefault((batch, start), {}).update(dict(group))
+        budgets.setdefault((batch, start), set()).add(budget)
+    return {key: group for key, group in runs.items() if len(budgets[key]) > 1}
+
+
+def longest_seeds(runs: dict) -> list[dict]:
+    """Each CMA-ES seed from its longest run of ``runs`` (``{folder: seeds}``), after
+    checking that its held-out scores begin with every shorter run's, bit for bit (CMA-ES
+    is deterministic: a longer budget repeats a shorter run; where one does not, they are
+    not runs of the same optimiser and are not merged)."""
+    by_seed: dict[int, list[tuple[Path, dict]]] = {}
+    for d, seeds in runs.items():
+        for seed in seeds:
+            by_seed.setdefault(seed["seed"], []).append((d, seed))
+    out = []
+    for number, entries in sorted(by_seed.items()):
+        entries.sort(key=lambda e: e[1]["simulations_run"])
+        longest = entries[-1][1]["history"]
+        for d, seed in entries[:-1]:
+            shorter = [h["heldout_cost"] for h in seed["history"]]
+            if [h["heldout_cost"] for h in longest[: len(shorter)]] != shorter:
+                raise SystemExit(
+                    f"seed {number}: {entries[-1][0]} does not begin with {d}'s scores; "
+                    "not runs of the same CMA-ES, so not read as one"
+                )
+        out.append(entries[-1][1])
+    return out
 
 
 def main():
@@ -192,13 +237,18 @@ def main():
         all_rows += rows
         summaries.append(summary)
         budget = data["options"].get("cma_budget") or data["budget_simulations"]
-        groups.setdefault((summary["batch"], budget), []).append((d, data["seeds"]))
+        start = data["options"].get("seed_from")  # None: the thesis preset
+        groups.setdefault((summary["batch"], start, budget), []).append((d, data["seeds"]))
     # Runs of other seeds at one batch and budget (a run split by --seeds) read together too.
-    for (batch, _), runs in groups.items():
+    for (batch, _, _), runs in groups.items():
         if len(runs) > 1:
             label = "pooled: " + " + ".join(str(d) for d, _ in runs)
             seeds = [seed for _, run_seeds in runs for seed in run_seeds]
             summaries.append(summarise(label, batch, seeds, cost, simulations)[1])
+    # ... and at one batch over several budgets, each seed from its longest run.
+    for (batch, _), runs in longest_groups(groups).items():
+        label = "longest per seed: " + " + ".join(str(d) for d in runs)
+        summaries.append(summarise(label, batch, longest_seeds(runs), cost, simulations)[1])
     print(
         table(
             summaries,

@@ -605,3 +605,70 @@ def test_the_screen_reader_pools_the_runs_of_one_batch_and_budget():
     assert cells[3] == f"{reached} of 10"
     bound = sorted(crossings)[5] == float("inf")  # the upper middle seed never crossed
     assert cells[5] == ("≥ " if bound else "") + f"{median:.2f}×"
+
+
+def test_the_screen_reader_reads_each_seed_from_its_longest_run(tmp_path):
+    """Runs of one batch with different budgets (a shorter run extended for some seeds):
+    the "longest per seed" row takes each seed from its longest run, counts a seed that
+    never crossed as at least its own budget (the median exact where the middle seeds
+    crossed below every such bound), and refuses runs whose shared seeds' scores differ."""
+    import json
+
+    metrics = json.loads(
+        (BENCHMARKS / "results" / "run38" / "screen" / "seed0" / "out" / "metrics.json").read_text()
+    )
+    target = metrics["flc_screened"]["iso_c_heldout"]["cost"]  # 10 560 simulations
+    above, below = target + 0.02, target - 0.005
+
+    def run(name, budget, seeds):
+        folder = tmp_path / name
+        folder.mkdir()
+        payload = {
+            "options": {"train_batch": 2, "cma_budget": budget, "seed_from": None},
+            "budget_simulations": budget,
+            "seeds": [
+                {
+                    "seed": seed,
+                    "simulations_run": budget,
+                    "history": [{"simulations": s, "heldout_cost": c} for s, c in scores],
+                }
+                for seed, scores in seeds.items()
+            ],
+        }
+        (folder / "derivative_free.json").write_text(json.dumps(payload))
+        return str(folder)
+
+    short = run(
+        "short",
+        21120,
+        {
+            1: [(10560, above), (21120, below)],  # crosses at 2x
+            2: [(10560, above), (21120, above + 0.01)],
+            3: [(10560, above), (21120, above + 0.02)],
+        },
+    )
+    long = run(
+        "long",
+        105600,
+        {
+            2: [(10560, above), (21120, above + 0.01), (52800, below), (105600, below)],  # 5x
+            3: [(10560, above), (21120, above + 0.02), (105600, above)],  # never: >= 10x
+        },
+    )
+    out = _run("screen_vs_cma.py", "results/run38/screen/seed0/out", "flc_screened", short, long)
+    assert out.returncode == 0, out.stderr
+    summary = out.stdout.split("\n\n")[1]  # the header line, the summary, the seeds
+    rows = {
+        cells[0]: cells
+        for cells in (
+            [c.strip() for c in line.strip("|").split("|")] for line in summary.splitlines()
+        )
+    }
+    assert rows[short][2:6] == ["2.00×", "1 of 3", "2.00×", "≥ 2.00×"]
+    merged = rows[f"longest per seed: {short} + {long}"]
+    assert merged[2:6] == ["2.00× – 10.00×", "2 of 3", "2.00×", "5.00×"]
+    assert merged[6] == "1 of 2"  # the two seeds run to 10x: seed 2 as low there, seed 3 not
+    other = run("other", 105600, {3: [(10560, above + 0.001), (105600, above)]})
+    out = _run("screen_vs_cma.py", "results/run38/screen/seed0/out", "flc_screened", short, other)
+    assert out.returncode == 1
+    assert f"seed 3: {other} does not begin with {short}'s scores" in out.stderr
