@@ -182,11 +182,26 @@ def screen_rows(d: Path) -> list[dict]:
     for name, screen in screens.items():
         lo, hi = screen["window"]
         kept = next(x for x in screen["starts"] if x["label"] == screen["winner"])
-        seed = [costs[f"{name}.seed"][k] for k in range(lo, hi)]
+
+        def window_of(label, lo=lo, hi=hi):
+            # None where the start stopped before the window's end (ranked last, null)
+            steps = costs[label]
+            return (
+                [steps[k] for k in range(lo, hi)]
+                if all(k in steps for k in range(lo, hi))
+                else None
+            )
+
+        seed = window_of(f"{name}.seed")
         for start in screen["starts"]:
             label = f"{name}.{start['label']}"
-            window = [costs[label][k] for k in range(lo, hi)]
+            window = window_of(label)
             ranked = start["window_cost"]
+            sd = paired = None
+            if window is not None and len(window) > 1:
+                sd = f"{statistics.stdev(window):.4f}"
+                if seed is not None:
+                    paired = f"{statistics.stdev(map(operator.sub, window, seed)):.4f}"
             out.append(
                 {
                     "start": label + (" (kept)" if start is kept else ""),
@@ -194,8 +209,8 @@ def screen_rows(d: Path) -> list[dict]:
                     if ranked is None or kept["window_cost"] is None
                     else f"{ranked - kept['window_cost']:+.4f}",
                     "wall": walls[label],
-                    "sd": f"{statistics.stdev(window):.4f}",
-                    "paired_sd": f"{statistics.stdev(map(operator.sub, window, seed)):.4f}",
+                    "sd": sd,
+                    "paired_sd": paired,
                 }
             )
         labels = [f"{name}.{x['label']}" for x in screen["starts"]]

@@ -21,15 +21,17 @@ is drawn from it too); run 38 scored every stream's FLC on the config's scale in
 (``tuning.tune`` empty, each FLC loaded by ``params_from``) and reads the targets there.
 
 A summary row per folder (and one more for the folders of each batch, start and budget
-together, "pooled": a run split by ``--seeds``) gives its batch, its budget over the
+together, "pooled": a run split by ``--seeds``; the runs of one CMA-ES: the same batch,
+start, population, step size and scoring) gives its batch, its budget over the
 target's simulations, how many seeds crossed, the median ratio over all seeds, and how many
 seeds are as low at 10×. A seed that never crossed counts as at least its own budget ratio,
 so the median is then a lower bound (``≥``) unless the middle seeds all crossed below every
-such bound: ``≥ budget ratio`` when fewer than half crossed, ``≥`` the mean of the last
-crossing and the budget ratio when exactly half did. Where one batch and start has runs of
-more than one budget (some seeds run again for longer), a "longest per seed" row reads each
-seed from its longest run, after checking that its held-out scores begin with every shorter
-run's, bit for bit (the reader refuses runs where they do not). docs/PERFORMANCE.md's runs
+such bound (with one budget for all: ``≥ budget ratio`` when fewer than half crossed,
+``≥`` the mean of the last crossing and the budget ratio when exactly half did). Where one
+batch and start has runs of more than one budget (some seeds run again for longer), a
+"longest per seed" row reads each seed from its longest run, after checking that its
+held-out scores begin with every shorter run's, bit for bit (the reader refuses runs where
+they do not). docs/PERFORMANCE.md's runs
 38 and 39 read these tables.
 
 ``--prefix-of EARLIER``: each seed of a CMA run at ``EARLIER``'s batch also says whether its
@@ -126,7 +128,8 @@ def summarise(
         r if r is not None else row["budget"] / simulations
         for r, row in zip(ratios, rows, strict=True)
     ]
-    order = sorted(range(len(values)), key=lambda i: values[i])
+    # (at equal values a crossed seed first: an uncrossed one's ratio is above its bound)
+    order = sorted(range(len(values)), key=lambda i: (values[i], ratios[i] is None))
     n = len(order)
     middle = order[(n - 1) // 2 : n // 2 + 1]  # one or two seeds
     top = max(values[i] for i in middle)
@@ -151,13 +154,27 @@ def summarise(
     return rows, summary
 
 
+def settings_of(data: dict) -> tuple:
+    """What must match for two derivative_free.py runs to be runs of one CMA-ES: the
+    training batch, the start (``seed_from``; None: the thesis preset), the population,
+    the initial step size and how often the mean was scored."""
+    options = data["options"]
+    return (
+        batch_of(data),
+        options.get("seed_from"),
+        data.get("popsize"),
+        data.get("sigma0"),
+        options.get("score_every", 1),
+    )
+
+
 def longest_groups(groups: dict) -> dict:
-    """``(batch, seed_from) -> {folder: seeds}`` of ``groups`` (keyed ``(batch, seed_from,
-    budget)``) where one batch and start has runs of more than one budget."""
+    """``settings -> {folder: seeds}`` of ``groups`` (keyed ``(settings, budget)``) where
+    one batch and start has runs of more than one budget."""
     runs, budgets = {}, {}
-    for (batch, start, budget), group in groups.items():
-        runs.setdefault((batch, start), {}).update(dict(group))
-        budgets.setdefault((batch, start), set()).add(budget)
+    for (settings, budget), group in groups.items():
+        runs.setdefault(settings, {}).update(dict(group))
+        budgets.setdefault(settings, set()).add(budget)
     return {key: group for key, group in runs.items() if len(budgets[key]) > 1}
 
 
@@ -175,8 +192,8 @@ def longest_seeds(runs: dict) -> list[dict]:
         entries.sort(key=lambda e: e[1]["simulations_run"])
         longest = entries[-1][1]["history"]
         for d, seed in entries[:-1]:
-            shorter = [h["heldout_cost"] for h in seed["history"]]
-            if [h["heldout_cost"] for h in longest[: len(shorter)]] != shorter:
+            shorter = [(h["simulations"], h["heldout_cost"]) for h in seed["history"]]
+            if [(h["simulations"], h["heldout_cost"]) for h in longest[: len(shorter)]] != shorter:
                 raise SystemExit(
                     f"seed {number}: {entries[-1][0]} does not begin with {d}'s scores; "
                     "not runs of the same CMA-ES, so not read as one"
@@ -203,7 +220,8 @@ def main():
         args = args[:at] + args[at + 3 :]
     if len(args) < 3:
         raise SystemExit("give RUN NAME CMA [CMA ...] (see --help)")
-    run, name, dirs = Path(args[0]), args[1], [Path(a) for a in args[2:]]
+    run, name = Path(args[0]), args[1]
+    dirs = list({Path(a).resolve(): Path(a) for a in args[2:]}.values())  # each folder once
     for d in dirs:
         if not (d / "derivative_free.json").is_file():
             raise SystemExit(f"{d}: no derivative_free.json (a derivative_free.py run)")
@@ -237,16 +255,16 @@ def main():
         all_rows += rows
         summaries.append(summary)
         budget = data["options"].get("cma_budget") or data["budget_simulations"]
-        start = data["options"].get("seed_from")  # None: the thesis preset
-        groups.setdefault((summary["batch"], start, budget), []).append((d, data["seeds"]))
-    # Runs of other seeds at one batch and budget (a run split by --seeds) read together too.
-    for (batch, _, _), runs in groups.items():
+        groups.setdefault((settings_of(data), budget), []).append((d, data["seeds"]))
+    # Runs of other seeds at one batch and budget (a run split by --seeds) read together too
+    # (a seed in two of them read once, where its scores agree).
+    for (settings, _), runs in groups.items():
         if len(runs) > 1:
             label = "pooled: " + " + ".join(str(d) for d, _ in runs)
-            seeds = [seed for _, run_seeds in runs for seed in run_seeds]
-            summaries.append(summarise(label, batch, seeds, cost, simulations)[1])
+            seeds = longest_seeds(dict(runs))
+            summaries.append(summarise(label, settings[0], seeds, cost, simulations)[1])
     # ... and at one batch over several budgets, each seed from its longest run.
-    for (batch, _), runs in longest_groups(groups).items():
+    for (batch, *_), runs in longest_groups(groups).items():
         label = "longest per seed: " + " + ".join(str(d) for d in runs)
         summaries.append(summarise(label, batch, longest_seeds(runs), cost, simulations)[1])
     print(

@@ -121,13 +121,15 @@ def _screen_lines(name: str, screen: dict) -> list[str]:
         f"(`tuning.tune[].screen`): the seed, and the seed with each combination of "
         f"{screen['sets']} of "
         f"input {screen['input']}'s membership sets at σ = {screen['sigma']:g}, each tuned "
-        f"for {screen['steps']} steps on the same training roads "
+        f"for {screen['steps']} steps (or until it stopped) on the same training roads "
         f"({screen['simulations']} training simulations in all), ranked by the mean training "
         f"cost over steps {lo}–{hi - 1} (the table above and history.csv show the kept "
-        "start's steps alone; every start's history is in screen.csv).",
+        "start's steps alone; every start's history is in screen.csv). A start with a "
+        "non-finite cost in those steps, or one that stopped before their end, ranks last "
+        "(–).",
         "",
-        "| start | narrowed sets | mean training cost, ranked steps | last step's cost |",
-        "|---|---|---|---|",
+        "| start | narrowed sets | mean training cost, ranked steps | last step's cost | steps |",
+        "|---|---|---|---|---|",
     ]
     for start in screen["starts"]:
         mark = " (kept)" if start["label"] == screen["winner"] else ""
@@ -135,7 +137,10 @@ def _screen_lines(name: str, screen: dict) -> list[str]:
         ranked, final = (
             "–" if v is None else f"{v:.4f}" for v in (start["window_cost"], start["final_cost"])
         )
-        lines.append(f"| {start['label']}{mark} | {sets} | {ranked} | {final} |")
+        steps = f"{start['steps']}" + (
+            "" if start["stopped"] == "steps" else f" ({start['stopped']})"
+        )
+        lines.append(f"| {start['label']}{mark} | {sets} | {ranked} | {final} | {steps} |")
     return lines
 
 

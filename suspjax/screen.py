@@ -117,10 +117,12 @@ def window_costs(histories: list[list[dict]], rank_over: int) -> tuple[list[floa
     """Each history's mean training cost over the same last ``rank_over`` steps.
 
     The window is the last ``rank_over`` steps of the longest history: suspjax.tune runs
-    every start to its steps, with no plateau stop, so that is the screen's steps, and each
-    start is scored on the same roads. A start with a non-finite cost in the window scores
-    ``inf``, and so does one whose history ends before the window does (an L-BFGS start
-    that stopped on a non-finite step): ranked last, it cannot move the others' window.
+    every start to its steps, with no plateau stop, so that is the screen's steps (unless
+    every start stopped early), and each start is scored on the same roads. A start with a
+    non-finite cost in the window scores ``inf``, and so does one whose history ends before
+    the window's end (an L-BFGS start that stopped on a non-finite step): ranked last, it
+    cannot move the others' window. (An L-BFGS start stopped with a finite last cost, a
+    line search ending on a finite value with a non-finite gradient, ranks last too.)
 
     Returns:
         ``(costs, steps)``: one mean per history, and the window's step indices.

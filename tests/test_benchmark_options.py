@@ -366,13 +366,33 @@ def test_the_batch_reader_reads_at_10x_only_seeds_whose_budget_got_there(batches
 
 
 def test_the_basins_reader_reads_a_hand_off_run_and_refuses_other_folders(tmp_path):
+    import json
+    import re
+    import shutil
+
     run = BENCHMARKS / "results" / "run35" / "handoff_seed1_batch8"
     script = str(BENCHMARKS / "basins_read.py")  # (with JAX: it rebuilds the parameters)
     saved = tmp_path / "params.json"
     tuned = BENCHMARKS / "results" / "run36" / "tune"  # a tune run's folder: its FLCs' sets
     screened = BENCHMARKS / "results" / "run38" / "screen" / "seed0" / "out"  # and a screen
+    # ... and a copy of it in which start sets_0_1 stopped at step 30 (ranked last, null)
+    stopped = tmp_path / "stopped"
+    shutil.copytree(screened, stopped)
+    lines = (stopped / "screen.csv").read_text().splitlines(keepends=True)
+    (stopped / "screen.csv").write_text(
+        "".join(
+            line
+            for line in lines
+            if not line.startswith("flc_screened.sets_0_1,") or int(line.split(",")[1]) < 30
+        )
+    )
+    record = json.loads((stopped / "screen.json").read_text())
+    start = next(x for x in record["flc_screened"]["starts"] if x["label"] == "sets_0_1")
+    start.update(window_cost=None, steps=30, stopped="non_finite")
+    (stopped / "screen.json").write_text(json.dumps(record))
     out = subprocess.run(
-        [sys.executable, script, str(run), str(screened), str(tuned), "--params-json", str(saved)],
+        [sys.executable, script, str(run), str(stopped), str(screened), str(tuned)]
+        + ["--params-json", str(saved)],
         capture_output=True,
         text=True,
         timeout=120,
@@ -401,10 +421,12 @@ def test_the_basins_reader_reads_a_hand_off_run_and_refuses_other_folders(tmp_pa
     )
     assert rows["flc_screened.seed"].startswith("| flc_screened.seed | +0.0201 |")
     assert rows["flc_screened: every start"] == "| flc_screened: every start | – | 63.2 | – | – |"
+    # the stopped copy's start (its rows come before the original's, which the dict keeps):
+    # no ranked cost, no window to take a standard deviation over
+    pattern = r"\| flc_screened\.sets_0_1 \| – \| [0-9.]+ \| – \| – \|"
+    assert sum(bool(re.fullmatch(pattern, line)) for line in out.stdout.splitlines()) == 1
     # --params-json: every row's FLC, loadable by a config entry's params_from: the thesis
     # seed's row is the preset (through the Tunable and back), CMA-ES's end is not
-    import json
-
     import jax
     import numpy as np
 
@@ -668,6 +690,29 @@ def test_the_screen_reader_reads_each_seed_from_its_longest_run(tmp_path):
     merged = rows[f"longest per seed: {short} + {long}"]
     assert merged[2:6] == ["2.00× – 10.00×", "2 of 3", "2.00×", "5.00×"]
     assert merged[6] == "1 of 2"  # the two seeds run to 10x: seed 2 as low there, seed 3 not
+
+    def summary_of(*folders):
+        out = _run("screen_vs_cma.py", "results/run38/screen/seed0/out", "flc_screened", *folders)
+        assert out.returncode == 0, out.stderr
+        table = out.stdout.split("\n\n")[1]
+        return {
+            cells[0]: cells
+            for cells in (
+                [c.strip() for c in line.strip("|").split("|")] for line in table.splitlines()
+            )
+        }
+
+    # the same folder twice is read once (no pooled row of it with itself)
+    assert list(summary_of(short, short)) == ["CMA-ES run", "---", short]
+    # A tie between a crossing at a run's last score and a seed that never crossed: the
+    # uncrossed one's ratio is above its bound, whichever order the seeds are listed in.
+    ties = run("ties", 21120, {2: [(21120, above)], 1: [(21120, below)], 3: [(21120, above)]})
+    assert summary_of(ties)[ties][5] == "≥ 2.00×"
+    # An uncrossed seed from a shorter run, its bound below the middle seeds' crossings:
+    # the median is a bound, not exact.
+    low = run("low", 21120, {4: [(21120, above)]})
+    high = run("high", 105600, {5: [(52800, below)], 6: [(63360, below)]})
+    assert summary_of(low, high)[f"longest per seed: {low} + {high}"][5] == "≥ 5.00×"
     other = run("other", 105600, {3: [(10560, above + 0.001), (105600, above)]})
     out = _run("screen_vs_cma.py", "results/run38/screen/seed0/out", "flc_screened", short, other)
     assert out.returncode == 1

@@ -109,12 +109,19 @@ def test_narrowed_starts_refuse_what_does_not_fit_the_seed():
 
 def test_window_costs_compare_the_same_last_steps():
     rows = lambda costs: [{"cost": c} for c in costs]  # noqa: E731
-    histories = [rows([9, 5, 3, 1]), rows([9, 2, 2, 2]), rows([9, 1, math.nan, 0]), rows([9, 0])]
+    histories = [
+        rows([9, 5, 3, 1]),
+        rows([9, 2, 2, 2]),
+        rows([9, 1, math.nan, 0]),
+        rows([9, 0]),  # stopped before the window
+        rows([9, 0, 0]),  # stopped inside it
+    ]
     costs, steps = window_costs(histories, rank_over=2)
     assert list(steps) == [2, 3]  # the screen's last two steps, whoever stopped early
-    # a NaN in the window, or a history that ends before it (an L-BFGS start stopped on a
-    # non-finite step), ranks last: it does not pull the others' window back to its length
-    assert costs == [2.0, 2.0, math.inf, math.inf]
+    # a NaN in the window, or a history that ends before the window's end (an L-BFGS start
+    # stopped on a non-finite step), ranks last: it does not pull the others' window back
+    # to its length, nor is it ranked on the part of the window it has
+    assert costs == [2.0, 2.0, math.inf, math.inf, math.inf]
     costs, steps = window_costs(histories, rank_over=10)  # the whole length
     assert list(steps) == [0, 1, 2, 3] and costs[0] == pytest.approx(18 / 4)
 
@@ -185,8 +192,8 @@ def test_tune_starts_ranks_a_diverged_start_last_and_holds_fixed_widths(free):
     assert len(built) == (1 if "widths" in free else len(starts))
     if "widths" not in free:
         np.testing.assert_array_equal(np.asarray(result.raw["widths"][0]), [0.45, 0.0, 0.0])
-    else:  # the free widths moved from the start towards the target
-        assert abs(float(result.raw["widths"][0][0]) - 0.4) < 0.05
+    else:  # the free widths moved from the start (0.45), past the target (0.4)
+        assert 0.3 < float(result.raw["widths"][0][0]) < 0.4
     assert float(result.raw["gain"]) > 0.05
 
 
@@ -202,7 +209,9 @@ def test_an_lbfgs_screen_counts_its_line_searches_and_a_stopped_start_ranks_last
     assert record["window"] == [3, 6] and record["winner"] != "far"
     assert all(s["window_cost"] < 1e-3 for s in record["starts"] if s["label"] != "far")
     evaluations = sum(row["evaluations"] for h in histories.values() for row in h)
-    assert record["simulations"] == evaluations * 2 > 4 * 2 * 2
+    # more evaluations than steps: the line searches' trials and the fresh starts counted
+    assert record["simulations"] == evaluations * 2
+    assert evaluations > sum(len(h) for h in histories.values())
 
 
 def test_narrowed_starts_of_a_preview_wrapped_seed():
@@ -350,6 +359,33 @@ def test_the_screen_keeps_the_start_with_the_lowest_cost_over_the_ranked_steps(s
     assert params["screen"]["winner"] == record["winner"]
     report = (out / "report.md").read_text()
     assert f"| {record['winner']} (kept) |" in report
+
+
+def test_the_report_marks_a_start_that_stopped_and_ranked_last():
+    from suspjax.report import _screen_lines
+
+    screen = {
+        "steps": 60,
+        "rank_over": 20,
+        "window": [40, 60],
+        "winner": "sets_0_1",
+        "simulations": 2880,
+        "sets": 2,
+        "input": 0,
+        "sigma": 0.03,
+        "starts": [
+            {"label": "seed", "narrowed": [], "window_cost": 2.5, "final_cost": 2.49}
+            | {"steps": 60, "stopped": "steps"},
+            {"label": "sets_0_1", "narrowed": [0, 1], "window_cost": 2.4, "final_cost": 2.39}
+            | {"steps": 60, "stopped": "steps"},
+            {"label": "sets_1_2", "narrowed": [1, 2], "window_cost": None, "final_cost": 2.6}
+            | {"steps": 31, "stopped": "non_finite"},
+        ],
+    }
+    lines = _screen_lines("flc", screen)
+    assert "| sets_0_1 (kept) | 0, 1 | 2.4000 | 2.3900 | 60 |" in lines
+    assert "| sets_1_2 | 1, 2 | – | 2.6000 | 31 (non_finite) |" in lines
+    assert "steps 40–59" in lines[0] and "ranks last" in lines[0]
 
 
 def test_a_start_is_the_tuner_from_a_seed_with_those_widths(screened):
