@@ -77,6 +77,14 @@ def batch_of(data: dict) -> int:
     return data["options"].get("train_batch") or 16
 
 
+def begins_with(history: list[dict], shorter: list[dict]) -> bool:
+    """Whether a seed's held-out scores (simulations, cost) begin with ``shorter``'s, bit
+    for bit: CMA-ES is deterministic, so a longer run of the same optimiser repeats a
+    shorter one."""
+    pairs = lambda h: [(x["simulations"], x["heldout_cost"]) for x in h]  # noqa: E731
+    return pairs(history[: len(shorter)]) == pairs(shorter)
+
+
 def prefix_rows(data: dict, earlier: dict) -> dict[int, dict]:
     """seed -> whether its held-out scores begin with ``earlier``'s same seed's, bit for
     bit, and its lowest score within ``earlier``'s simulations (a longer run of the same
@@ -87,10 +95,9 @@ def prefix_rows(data: dict, earlier: dict) -> dict[int, dict]:
         old = before.get(seed["seed"])
         if old is None:
             continue
-        new = seed["history"][: len(old)]
         out[seed["seed"]] = {
-            "repeats": [h["heldout_cost"] for h in new] == [h["heldout_cost"] for h in old],
-            "lowest_then": f"{min(h['heldout_cost'] for h in new):.4f}",
+            "repeats": begins_with(seed["history"], old),
+            "lowest_then": f"{min(h['heldout_cost'] for h in seed['history'][: len(old)]):.4f}",
         }
     return out
 
@@ -170,7 +177,7 @@ def settings_of(data: dict) -> tuple:
 
 def longest_groups(groups: dict) -> dict:
     """``settings -> {folder: seeds}`` of ``groups`` (keyed ``(settings, budget)``) where
-    one batch and start has runs of more than one budget."""
+    one CMA-ES (:func:`settings_of`) has runs of more than one budget."""
     runs, budgets = {}, {}
     for (settings, budget), group in groups.items():
         runs.setdefault(settings, {}).update(dict(group))
@@ -192,8 +199,7 @@ def longest_seeds(runs: dict) -> list[dict]:
         entries.sort(key=lambda e: e[1]["simulations_run"])
         longest = entries[-1][1]["history"]
         for d, seed in entries[:-1]:
-            shorter = [(h["simulations"], h["heldout_cost"]) for h in seed["history"]]
-            if [(h["simulations"], h["heldout_cost"]) for h in longest[: len(shorter)]] != shorter:
+            if not begins_with(longest, seed["history"]):
                 raise SystemExit(
                     f"seed {number}: {entries[-1][0]} does not begin with {d}'s scores; "
                     "not runs of the same CMA-ES, so not read as one"

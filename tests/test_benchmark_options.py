@@ -660,6 +660,17 @@ def test_the_screen_reader_reads_each_seed_from_its_longest_run(tmp_path):
         (folder / "derivative_free.json").write_text(json.dumps(payload))
         return str(folder)
 
+    def summary_of(*folders):
+        out = _run("screen_vs_cma.py", "results/run38/screen/seed0/out", "flc_screened", *folders)
+        assert out.returncode == 0, out.stderr
+        table = out.stdout.split("\n\n")[1]  # the header line, the summary, the seeds
+        return {
+            cells[0]: cells
+            for cells in (
+                [c.strip() for c in line.strip("|").split("|")] for line in table.splitlines()
+            )
+        }
+
     short = run(
         "short",
         21120,
@@ -677,30 +688,11 @@ def test_the_screen_reader_reads_each_seed_from_its_longest_run(tmp_path):
             3: [(10560, above), (21120, above + 0.02), (105600, above)],  # never: >= 10x
         },
     )
-    out = _run("screen_vs_cma.py", "results/run38/screen/seed0/out", "flc_screened", short, long)
-    assert out.returncode == 0, out.stderr
-    summary = out.stdout.split("\n\n")[1]  # the header line, the summary, the seeds
-    rows = {
-        cells[0]: cells
-        for cells in (
-            [c.strip() for c in line.strip("|").split("|")] for line in summary.splitlines()
-        )
-    }
+    rows = summary_of(short, long)
     assert rows[short][2:6] == ["2.00×", "1 of 3", "2.00×", "≥ 2.00×"]
     merged = rows[f"longest per seed: {short} + {long}"]
     assert merged[2:6] == ["2.00× – 10.00×", "2 of 3", "2.00×", "5.00×"]
     assert merged[6] == "1 of 2"  # the two seeds run to 10x: seed 2 as low there, seed 3 not
-
-    def summary_of(*folders):
-        out = _run("screen_vs_cma.py", "results/run38/screen/seed0/out", "flc_screened", *folders)
-        assert out.returncode == 0, out.stderr
-        table = out.stdout.split("\n\n")[1]
-        return {
-            cells[0]: cells
-            for cells in (
-                [c.strip() for c in line.strip("|").split("|")] for line in table.splitlines()
-            )
-        }
 
     # the same folder twice is read once (no pooled row of it with itself)
     assert list(summary_of(short, short)) == ["CMA-ES run", "---", short]
