@@ -316,13 +316,17 @@ def screened(tmp_path_factory):
         "params_from": {"file": str(base / "seed.json"), "controller": "winner"},
     }
     # ... beside two more screened items of one start each (the seed and all five sets
-    # narrowed), whose starts screen.json and screen.csv must both keep.
+    # narrowed), whose starts screen.json and screen.csv must both keep, and that screen
+    # again with a drawn vehicle per training road (robust), beside the same item unscreened.
     one_start = {"sigma": SIGMA, "sets": 5, "steps": 2, "rank_over": 1}
     alone["tuning"]["tune"] = [
         {"controller": "flc"},
         {"controller": "flc", "name": "flc_a", "screen": one_start},
         {"controller": "flc", "name": "flc_b", "screen": one_start},
+        {"controller": "flc", "name": "flc_r", "screen": one_start, "robust": True},
+        {"controller": "flc", "name": "flc_rp", "robust": True},
     ]
+    alone["tuning"]["vehicle_distribution"] = {"sprung_mass": 0.2, "tire_stiffness": 0.1}
     alone["tuning"]["optimiser"]["steps"] = record["steps"]
     assert run(load_config(alone), base / "alone") == 0
     # The screen interrupted in its first start (as a Ctrl-C would, after a checkpoint),
@@ -413,9 +417,38 @@ def test_a_start_is_the_tuner_from_a_seed_with_those_widths(screened):
         np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6, err_msg=group)
     # the alone run's two screened items, both in screen.json and screen.csv
     screens = json.loads((base / "alone" / "screen.json").read_text())
-    assert sorted(screens) == ["flc_a", "flc_b"]
+    assert sorted(screens) == ["flc_a", "flc_b", "flc_r"]
     labels = {r["controller"] for r in _rows(base / "alone" / "screen.csv")}
-    assert labels == {f"{n}.{s}" for n in ("flc_a", "flc_b") for s in ("seed", "sets_0_1_2_3_4")}
+    assert labels == {
+        f"{n}.{s}" for n in ("flc_a", "flc_b", "flc_r") for s in ("seed", "sets_0_1_2_3_4")
+    }
+
+
+def test_a_robust_screen_trains_its_starts_on_drawn_vehicles(screened):
+    """A screened item with ``robust: true`` trains each start on the robust loss and the
+    vehicle sampler: its seed start's first cost is the unscreened robust item's (the same
+    seed, roads and drawn vehicles) and not the nominal screen's (same seed and roads, the
+    nominal vehicle); its simulations count its starts, steps and batch."""
+    base, _ = screened
+    out = base / "alone"
+    record = json.loads((out / "screen.json").read_text())["flc_r"]
+    assert [s["label"] for s in record["starts"]] == ["seed", "sets_0_1_2_3_4"]
+    assert record["simulations"] == 2 * 2 * 2  # starts × steps × batch
+    tuned = json.loads((out / "params.json").read_text())
+    assert tuned["flc_r"]["robust"] is True and tuned["flc_r"]["screen"]["winner"] in (
+        "seed",
+        "sets_0_1_2_3_4",
+    )
+    assert tuned["flc_a"]["robust"] is False
+
+    def first_cost(path, controller):
+        return next(float(r["cost"]) for r in _rows(path) if r["controller"] == controller)
+
+    robust = first_cost(out / "screen.csv", "flc_r.seed")
+    unscreened = first_cost(out / "history.csv", "flc_rp")
+    nominal = first_cost(out / "screen.csv", "flc_a.seed")
+    assert robust == pytest.approx(unscreened, rel=1e-6)
+    assert abs(robust - nominal) > 1e-4 * abs(nominal), (robust, nominal)
 
 
 def test_an_interrupted_screen_resumes_to_the_uninterrupted_result(screened):
