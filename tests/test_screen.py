@@ -435,10 +435,7 @@ def test_a_robust_screen_trains_its_starts_on_drawn_vehicles(screened):
     assert [s["label"] for s in record["starts"]] == ["seed", "sets_0_1_2_3_4"]
     assert record["simulations"] == 2 * 2 * 2  # starts × steps × batch
     tuned = json.loads((out / "params.json").read_text())
-    assert tuned["flc_r"]["robust"] is True and tuned["flc_r"]["screen"]["winner"] in (
-        "seed",
-        "sets_0_1_2_3_4",
-    )
+    assert tuned["flc_r"]["robust"] is True and tuned["flc_r"]["screen"] == record
     assert tuned["flc_a"]["robust"] is False
 
     def first_cost(path, controller):
