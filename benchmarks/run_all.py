@@ -34,6 +34,7 @@ JOBS = [
     ("gradient_scaling.py", ["--cpu-threads", "1"]),
     ("gradient_scaling.py", ["--devices", "2"]),
     ("tuning.py", []),
+    ("screen_time.py", []),
     ("derivative_free.py", []),
     ("evaluation.py", []),
     ("build.py", []),
@@ -79,6 +80,7 @@ def summary(results: Path = RESULTS) -> str:
     peers, grad, tun, dfo, ceil = (
         load(n) for n in ("peers", "gradient", "tuning", "derivative_free", "ceiling")
     )
+    screen = load("screen_time")
     lines = []
     m = (cl or {}).get("machine", {})
     lines.append(
@@ -219,6 +221,20 @@ def summary(results: Path = RESULTS) -> str:
                 f"| {r['row']} | {r['steps']} | {r['stopped']} | {wall} | "
                 f"{r['per_step_s']:.3f} | {r['heldout_cost']:.4f} |"
             )
+        lines.append("")
+    if screen:
+        lines.append(
+            "| configs/front_axle_screen.yaml's screen (FLC) | starts × steps | wall s | "
+            "1st step (compile) s | s/step, all starts | kept, held-out cost |"
+        )
+        lines.append("|---|---|---|---|---|---|")
+        for r in screen["rows"]:
+            lines.append(
+                f"| {r['row']} | {r['starts']} × {r['steps']} | {fmt(r['wall_s'])} | "
+                f"{fmt(r['first_step_s'])} | {r['per_step_all_starts_s']:.3f} | "
+                f"{r['winner']}, {r['kept_heldout_cost']:.4f} |"
+            )
+        lines.append(f"Stacked: {screen['summary']['speedup']:.2f}x less wall time (medians).")
         lines.append("")
     if dfo and "seeds" in dfo:  # several CMA-ES seeds, both tuners scored alike
         every = dfo["options"]["score_every"]

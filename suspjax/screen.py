@@ -16,8 +16,11 @@ steps is lowest:
 * :func:`window_costs` — each start's mean training cost over the same last steps: every
   start trains on the same road stream (step ``k`` on the roads of ``fold_in(key, k)``), so
   over the same steps the starts are compared on the same roads.
-* :func:`tune_starts` — every start tuned (:func:`suspjax.tuning.tune`), the best kept, and
-  the screen's record: what ``python -m suspjax.tune`` runs for a screened item.
+* :func:`tune_starts` — every start tuned, the best kept, and the screen's record: what
+  ``python -m suspjax.tune`` runs for a screened item. Where the loss has a stacked form
+  (:func:`suspjax.fast.make_stacked_loss`) the starts are tuned together, one program per
+  step (:func:`suspjax.tuning.tune_stacked`), else one after another
+  (:func:`suspjax.tuning.tune`).
 
 Each start is a raw point of one :class:`~suspjax.parameterise.Tunable`: a narrowed set is
 the seed's width times ``exp(raw)`` with ``raw = log(sigma / seed width)``, the same
@@ -151,6 +154,7 @@ def tune_starts(
     rank_over: int,
     batch: int,
     label: str,
+    build_stacked_loss: Callable[[Tunable], Callable | None] | None = None,
     **tune_options,
 ):
     """Tune every start on the same road stream with ``spec`` (an
@@ -166,7 +170,14 @@ def tune_starts(
         sample_roads: ``key -> roads`` of the training batch.
         rank_over: how many last steps rank the starts.
         batch: training roads per step (for the simulations count).
-        label: the tuned controller's name; start ``s`` checkpoints as ``<label>.<s>``.
+        label: the tuned controller's name; start ``s`` checkpoints as ``<label>.<s>``
+            (every start together as ``<label>.starts`` where they are stacked).
+        build_stacked_loss: ``tunable -> loss of every start at once``
+            (:func:`suspjax.fast.make_stacked_loss`), or ``None`` where the loss has no
+            such form. With it, ``widths`` free and an optimiser other than ``lbfgs``, the
+            starts are tuned together (:func:`suspjax.tuning.tune_stacked`: one program
+            per step, the roads drawn once; each start's history and result are its own
+            tune's, to rounding), else one after another.
         **tune_options: :func:`suspjax.tuning.tune`'s ``key``, ``vehicle``, ``out_dir``,
             ``checkpoint_every``, ``resume``, ``stop_after``.
 
@@ -177,13 +188,30 @@ def tune_starts(
         finite) and ``{"<label>.<start>": history}``; ``(None, None, None)`` where
         ``stop_after`` interrupted a start.
     """
-    from suspjax.tuning import make_stepper, tune
+    from suspjax.tuning import make_stepper, tune, tune_stacked
 
     # Every start runs all its steps (no plateau stop): the ranked window is then the same
     # last steps, on the same roads, for every start, and a start that begins far worse
     # (the narrowed ones, up to 31 on front_axle) is not ranked before it has come down.
     spec = spec._replace(patience=spec.steps)
     shared = "widths" in tunable.free
+    stacked = None
+    if shared and build_stacked_loss is not None and spec.name != "lbfgs":
+        stacked = build_stacked_loss(tunable)
+    if stacked is not None:
+        results = tune_stacked(
+            tunable,
+            [start.raw for start in starts],
+            stacked,
+            sample_roads,
+            spec,
+            labels=[f"{label}.{start.label}" for start in starts],
+            label=f"{label}.starts",
+            **tune_options,
+        )
+        if results[0].stopped == "stop_after":
+            return None, None, None
+        return _ranked(starts, results, rank_over, batch, spec, label)
     loss = build_loss(tunable) if shared else None
     stepper = make_stepper(loss, spec, sample_roads, compiler_options="auto") if shared else None
     results = []
@@ -201,6 +229,11 @@ def tune_starts(
         if result.stopped == "stop_after":
             return None, None, None
         results.append(result)
+    return _ranked(starts, results, rank_over, batch, spec, label)
+
+
+def _ranked(starts, results, rank_over: int, batch: int, spec, label: str):
+    """:func:`tune_starts`'s ``(result, record, histories)`` from every start's result."""
     costs, window = window_costs([r.history for r in results], rank_over)
     best = int(np.argmin(costs))
     # one closed-loop run of the batch per evaluation (L-BFGS's line search makes several)

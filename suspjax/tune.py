@@ -114,7 +114,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
     from suspjax.parameterise import VEHICLE_RATE_FAMILIES
     from suspjax.report import write_report
     from suspjax.screen import tune_starts
-    from suspjax.tune_setup import make_tuning_loss, tuning_setup
+    from suspjax.tune_setup import make_tuning_loss, make_tuning_stacked_loss, tuning_setup
     from suspjax.tuning import tune
 
     started = time.perf_counter()
@@ -152,6 +152,13 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
             # and gradient, faster: docs/PERFORMANCE.md), else the per-road one.
             return make_tuning_loss(cfg, model, seed, tunable, own, dt, cost, use_fast=True)
 
+        def build_stacked_loss(tunable, seed=seed, own=own, robust=item["robust"]):
+            # a screen's starts in one program where the batched core has the controller
+            # (a robust loss's drawn vehicles: one start after another)
+            if robust:
+                return None
+            return make_tuning_stacked_loss(cfg, model, seed, tunable, own, dt, cost)
+
         if item["robust"]:
             dist = robust_lib.VehicleDistribution.from_config(tcfg["vehicle_distribution"])
             sampler = robust_lib.vehicle_sampler(sample_roads, dist, own, train["batch"])
@@ -181,6 +188,7 @@ def run(cfg: dict, out: Path, *, resume: bool = False, stop_after: int | None = 
                 rank_over=screen["rank_over"],
                 batch=train["batch"],
                 label=name,
+                build_stacked_loss=build_stacked_loss,
                 **options,
             )
             if result is not None:

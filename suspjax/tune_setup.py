@@ -214,3 +214,18 @@ def make_tuning_loss(
     from suspjax import fast
 
     return fast.make_loss(twins[0], twins[1], tunable, vehicle, dt, cost)
+
+
+def make_tuning_stacked_loss(
+    cfg: dict, model, seed, tunable, vehicle, dt: float, cost: CostSpec
+) -> Callable | None:
+    """The tuning loss of several points of ``tunable`` at once on the batched core
+    (:func:`suspjax.fast.make_stacked_loss`: a screen's starts), or ``None`` where the seed
+    has no twins there (:func:`make_tuning_loss` is then per-road, and the starts are
+    tuned one after another)."""
+    twins = fast_twins(cfg["model"], seed.spec) if seed.spec["type"] in TUNE_FAST_FAMILIES else None
+    if twins is None:
+        return None
+    from suspjax import fast
+
+    return fast.make_stacked_loss(twins[0], twins[1], tunable, vehicle, dt, cost)

@@ -221,6 +221,52 @@ def make_step(
     return _jit_step(step, compiler_options)
 
 
+def _per_point(mask, x):
+    """``mask`` ``(S,)`` shaped to broadcast against ``x`` ``(S, ...)``."""
+    return mask.reshape(mask.shape + (1,) * (x.ndim - 1))
+
+
+def make_stacked_step(
+    loss: Callable,
+    optimiser: optax.GradientTransformation,
+    sample_roads: Callable,
+    *,
+    compiler_options: dict | str | None = None,
+) -> Callable:
+    """:func:`make_step` for ``S`` points at once, on the same roads: the jitted update
+    ``(free_stacked, opt_state, key, step) -> (free_stacked, opt_state, info)``, every leaf
+    with a leading axis of ``S`` points and each ``info`` value ``(S,)``.
+
+    ``loss`` is ``(free_stacked, roads) -> (costs (S,), terms {term: (S,)})``
+    (:func:`suspjax.fast.make_stacked_loss`). One draw of the roads and one gradient serve
+    every point (the gradient of the sum of the costs: point ``s``'s gradient is its own
+    cost's); the optimiser's update is vmapped over the points, so each has its own state
+    and its own clip by global norm, and a point with a non-finite cost or gradient skips
+    its update alone. Point ``s`` follows :func:`make_step` from its own start, to
+    rounding."""
+
+    def step(free_stacked, opt_state, key, index):
+        roads = sample_roads(threefry.fold_in(key, index))
+
+        def total(free):
+            costs, terms = loss(free, roads)
+            return jnp.sum(costs), (costs, terms)
+
+        (_, (values, terms)), grads = jax.value_and_grad(total, has_aux=True)(free_stacked)
+        grad_norm = jax.vmap(optax.tree_utils.tree_norm)(grads)
+        finite = jnp.isfinite(grad_norm) & jnp.isfinite(values)
+        grads = jax.tree_util.tree_map(lambda g: jnp.where(_per_point(finite, g), g, 0.0), grads)
+        updates, new_state = jax.vmap(optimiser.update)(grads, opt_state, free_stacked)
+        new_raw = optax.apply_updates(free_stacked, updates)
+        keep = lambda new, old: jnp.where(_per_point(finite, new), new, old)  # noqa: E731
+        new_raw = jax.tree_util.tree_map(keep, new_raw, free_stacked)
+        new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
+        info = {"cost": values, **terms, "grad_norm": grad_norm, "skipped": ~finite}
+        return new_raw, new_state, {**info, "evaluations": jnp.ones_like(values, jnp.int32)}
+
+    return _jit_step(step, compiler_options)
+
+
 def make_lbfgs_step(
     loss: Callable,
     optimiser: optax.GradientTransformation,
@@ -364,6 +410,92 @@ def _history_csv(history: list[dict]) -> str:
     return buffer.getvalue()
 
 
+def _history_row(spec: OptimiserSpec, index: int, info: dict, smoothed, best, since_best, wall):
+    """Step ``index``'s history row (``info``: the step's floats) and the plateau test's
+    ``(row, best, since_best, smoothed)`` after it."""
+    cost = info["cost"]
+    a = spec.plateau_smoothing
+    new_smoothed = (
+        cost
+        if smoothed is None or not np.isfinite(smoothed)
+        else (a * smoothed + (1 - a) * cost if np.isfinite(cost) else smoothed)
+    )
+    if index < spec.warmup_steps:  # the plateau test starts with L-BFGS's first cost
+        new_best, new_since = np.inf, 0
+    elif new_smoothed < best * (1 - spec.min_delta):
+        new_best, new_since = new_smoothed, 0
+    else:
+        new_best, new_since = best, since_best + 1
+    row = {
+        "step": index,
+        **info,
+        "smoothed_cost": new_smoothed,
+        "wall_time": wall,
+        "since_best": new_since,
+    }
+    return row, new_best, new_since, new_smoothed
+
+
+def _read_checkpoint(ckpt: Path | None, resume: bool) -> dict:
+    """The payload of ``ckpt`` with its parameters and optimiser state as JAX arrays, or
+    ``{}`` where there is nothing to resume."""
+    if not (resume and ckpt is not None and ckpt.exists()):
+        return {}
+    saved = pickle.loads(ckpt.read_bytes())
+    arrays = {k: jax.tree_util.tree_map(jnp.asarray, saved[k]) for k in ("free_raw", "opt_state")}
+    return {**saved, **arrays}
+
+
+def _write_checkpoint(ckpt: Path | None, committed, done, histories: dict, key: str) -> None:
+    """``ckpt``: ``committed``'s parameters, optimiser state and plateau test, and the
+    histories to its step, under ``key``: ``"history"`` (one, :func:`tune`) or
+    ``"histories"`` (a list, :func:`tune_stacked`); beside it each ``<name>_history.csv``.
+    Both written atomically."""
+    if ckpt is None:
+        return
+    raw, opt_state, n_done, best, _, _ = committed
+    kept = {name: history[:n_done] for name, history in histories.items()}
+    payload = {
+        "free_raw": _to_numpy(raw),
+        "opt_state": _to_numpy(opt_state),
+        key: list(kept.values()) if key == "histories" else next(iter(kept.values())),
+        "step": n_done,
+        "stopped": done,
+        "best": best,
+    }
+    write_atomic(ckpt, pickle.dumps(payload))
+    for name, history in kept.items():
+        write_atomic(ckpt.parent / f"{name}_history.csv", _history_csv(history))
+
+
+def _run_steps(spec, first: int, start: int, stop_after, finished, do_step, save, progress) -> str:
+    """The optimiser loop of :func:`tune` and :func:`tune_stacked`: ``do_step(index)`` for
+    each step from ``first`` (it returns why the loop must stop, or ``None``), a checkpoint
+    (``save(stopped)``) at a stop, at the end and on Ctrl-C; returns why the loop ended."""
+    stopped = finished or "steps"
+    try:
+        for index in range(first, spec.steps):
+            if stop_after is not None and index - start >= stop_after:
+                stopped = "stop_after"
+                break
+            reason = do_step(index)
+            if reason is not None:
+                stopped = reason
+                save(stopped)
+                break
+        else:
+            if not finished:
+                save("steps")
+    except KeyboardInterrupt:
+        save()
+        progress.close()
+        raise
+    progress.close()
+    if stopped == "stop_after":
+        save()
+    return stopped
+
+
 class _Progress:
     def __init__(self, label: str, total: int, stream=None):
         # sys.stderr when the run starts, not at import: contextlib.redirect_stderr works
@@ -432,24 +564,17 @@ def tune(
             from the tunable's raw point only in its free groups.
     """
     free_raw, fixed = split(tunable.raw, tunable.free)
-    finished = None
     if stepper is None:
         stepper = make_stepper(
             loss, optimiser_spec, sample_roads, compiler_options=compiler_options
         )
     opt_state = stepper.init(free_raw)
-    history: list[dict] = []
-    start = 0
-    saved: dict = {}
     ckpt = out_dir / f"{label}.ckpt" if out_dir is not None else None
-    if resume and ckpt is not None and ckpt.exists():
-        saved = pickle.loads(ckpt.read_bytes())
-        free_raw = jax.tree_util.tree_map(jnp.asarray, saved["free_raw"])
-        opt_state = jax.tree_util.tree_map(jnp.asarray, saved["opt_state"])
-        history, start = saved["history"], saved["step"]
-        finished = saved.get("stopped")
-    else:
-        finished = None
+    saved = _read_checkpoint(ckpt, resume)
+    if saved:
+        free_raw, opt_state = saved["free_raw"], saved["opt_state"]
+    history: list[dict] = saved.get("history", [])
+    start, finished = saved.get("step", 0), saved.get("stopped")
     step_fn = stepper.step
     warmup = optimiser_spec.warmup_steps  # (0 but for lbfgs: make_optimiser refuses it)
     # The best smoothed cost that counted as an improvement (not the history's minimum:
@@ -458,7 +583,6 @@ def tune(
     since_best = 0 if not history else history[-1].get("since_best", 0)
     smoothed = history[-1]["smoothed_cost"] if history else None
     progress = _Progress(label, optimiser_spec.steps)
-    stopped = "steps"
     t0 = time.perf_counter() - (history[-1]["wall_time"] if history else 0.0)
 
     # The last finished step as ONE tuple, replaced by a single assignment: a Ctrl-C can
@@ -467,78 +591,150 @@ def tune(
     committed = (free_raw, opt_state, len(history), best, since_best, smoothed)
 
     def save(done: str | None = None):
-        if ckpt is None:
-            return
-        raw_, opt_, n_done, best_, _, _ = committed
-        payload = {
-            "free_raw": _to_numpy(raw_),
-            "opt_state": _to_numpy(opt_),
-            "history": history[:n_done],
-            "step": n_done,
-            "stopped": done,
-            "best": best_,
-        }
-        write_atomic(ckpt, pickle.dumps(payload))
-        write_atomic(out_dir / f"{label}_history.csv", _history_csv(history[:n_done]))
+        _write_checkpoint(ckpt, committed, done, {label: history}, "history")
+
+    def do_step(index):
+        nonlocal committed, free_raw, opt_state, best, since_best, smoothed
+        new_raw, new_state, info = step_fn(free_raw, opt_state, key, index)
+        info = {k: float(v) for k, v in info.items()}
+        row, new_best, new_since, new_smoothed = _history_row(
+            optimiser_spec, index, info, smoothed, best, since_best, time.perf_counter() - t0
+        )
+        if info["skipped"]:
+            print(f"\n{label}: step {index}: non-finite gradient, update skipped", file=sys.stderr)
+        history.append(row)
+        committed = (new_raw, new_state, len(history), new_best, new_since, new_smoothed)
+        free_raw, opt_state, _, best, since_best, smoothed = committed
+        progress.update(index, info["cost"], best)
+        if (index + 1) % checkpoint_every == 0:
+            save()
+        if info["skipped"] and optimiser_spec.name == "lbfgs" and index >= warmup:
+            return "non_finite"  # one fixed batch: the next step would skip again
+        if since_best >= optimiser_spec.patience:
+            return "plateau"
+        return None
 
     first = optimiser_spec.steps if finished else start
-    stopped = finished or stopped
-    try:
-        for index in range(first, optimiser_spec.steps):
-            if stop_after is not None and index - start >= stop_after:
-                stopped = "stop_after"
-                break
-            new_raw, new_state, info = step_fn(free_raw, opt_state, key, index)
-            info = {k: float(v) for k, v in info.items()}
-            cost = info["cost"]
-            a = optimiser_spec.plateau_smoothing
-            new_smoothed = (
-                cost
-                if smoothed is None or not np.isfinite(smoothed)
-                else (a * smoothed + (1 - a) * cost if np.isfinite(cost) else smoothed)
-            )
-            if index < warmup:  # the plateau test starts with L-BFGS's first cost
-                new_best, new_since = np.inf, 0
-            elif new_smoothed < best * (1 - optimiser_spec.min_delta):
-                new_best, new_since = new_smoothed, 0
-            else:
-                new_best, new_since = best, since_best + 1
-            row = {
-                "step": index,
-                **info,
-                "smoothed_cost": new_smoothed,
-                "wall_time": time.perf_counter() - t0,
-                "since_best": new_since,
-            }
-            if info["skipped"]:
-                print(
-                    f"\n{label}: step {index}: non-finite gradient, update skipped", file=sys.stderr
-                )
-            history.append(row)
-            committed = (new_raw, new_state, len(history), new_best, new_since, new_smoothed)
-            free_raw, opt_state, _, best, since_best, smoothed = committed
-            progress.update(index, cost, best)
-            if (index + 1) % checkpoint_every == 0:
-                save()
-            if info["skipped"] and optimiser_spec.name == "lbfgs" and index >= warmup:
-                # one fixed batch: the next step would skip again (make_lbfgs_step)
-                stopped = "non_finite"
-                save(stopped)
-                break
-            if since_best >= optimiser_spec.patience:
-                stopped = "plateau"
-                save(stopped)
-                break
-        else:
-            if not finished:
-                save("steps")
-    except KeyboardInterrupt:
-        save()
-        progress.close()
-        raise
-    progress.close()
-    if stopped == "stop_after":
-        save()
+    stopped = _run_steps(
+        optimiser_spec, first, start, stop_after, finished, do_step, save, progress
+    )
     raw = {**fixed, **free_raw}
     vehicle_out, params = tunable.to_params(raw, vehicle)
     return TuneResult(raw, vehicle_out, params, history, stopped)
+
+
+def tune_stacked(
+    tunable: Tunable,
+    raws: list[dict],
+    loss: Callable,
+    sample_roads: Callable,
+    optimiser_spec: OptimiserSpec,
+    *,
+    key: jax.Array,
+    vehicle: Any,
+    labels: list[str],
+    out_dir: Path | None = None,
+    label: str = "tune",
+    checkpoint_every: int = 10,
+    resume: bool = False,
+    stop_after: int | None = None,
+    compiler_options: dict | str | None = "auto",
+) -> list[TuneResult]:
+    """:func:`tune` from several raw points of one tunable at once, on one road stream: one
+    compiled :func:`make_stacked_step`, so every step draws its roads once and runs one
+    gradient over every point (a screen's starts, :mod:`suspjax.screen`).
+
+    Point ``s``'s history and result are what :func:`tune` from ``raws[s]`` gives, to
+    rounding. There is no plateau stop (every point runs all its steps, as a screen's
+    starts do) and no ``lbfgs`` (its line search is a loop of its own per point).
+
+    Args:
+        tunable: the parameterisation; ``raws`` are raw points of it that differ from
+            ``tunable.raw`` only in its free groups (the loss holds the fixed part).
+        loss: ``(free_stacked, roads) -> (costs (S,), terms)``
+            (:func:`suspjax.fast.make_stacked_loss` of ``tunable``).
+        labels: one per point: its history CSV is ``<labels[s]>_history.csv`` in ``out_dir``.
+        label: the checkpoint is ``<label>.ckpt`` (every point's state in one file) and the
+            progress line's name.
+        Others: as :func:`tune`.
+
+    Returns:
+        One :class:`TuneResult` per point, each ``stopped`` ``"steps"``, or
+        ``"stop_after"`` where ``stop_after`` interrupted the loop.
+    """
+    if optimiser_spec.name == "lbfgs":
+        raise ValueError("tune_stacked: lbfgs is tuned one point at a time; use tune")
+    if optimiser_spec.patience < optimiser_spec.steps:
+        raise ValueError(
+            f"tune_stacked: patience={optimiser_spec.patience} < steps="
+            f"{optimiser_spec.steps}: stacked points run all their steps (no plateau stop)"
+        )
+    if len(labels) != len(raws) or not raws:
+        raise ValueError(f"tune_stacked: {len(raws)} points and {len(labels)} labels")
+    optimiser = make_optimiser(optimiser_spec)
+    step_fn = make_stacked_step(loss, optimiser, sample_roads, compiler_options=compiler_options)
+    _, fixed = split(tunable.raw, tunable.free)
+    frees = [split(raw, tunable.free)[0] for raw in raws]
+    free = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *frees)
+    opt_state = jax.vmap(lambda r: init_state(optimiser, r))(free)
+    ckpt = out_dir / f"{label}.ckpt" if out_dir is not None else None
+    saved = _read_checkpoint(ckpt, resume)
+    if saved:
+        free, opt_state = saved["free_raw"], saved["opt_state"]
+    histories: list[list[dict]] = saved.get("histories", [[] for _ in raws])
+    start, finished = saved.get("step", 0), saved.get("stopped")
+    bests = saved.get("best", [np.inf] * len(raws))
+    since = [h[-1].get("since_best", 0) if h else 0 for h in histories]
+    smoothed = [h[-1]["smoothed_cost"] if h else None for h in histories]
+    progress = _Progress(label, optimiser_spec.steps)
+    t0 = time.perf_counter() - (histories[0][-1]["wall_time"] if histories[0] else 0.0)
+    # As in tune: the last finished step as one tuple, replaced by one assignment.
+    committed = (free, opt_state, start, bests, since, smoothed)
+
+    def save(done: str | None = None):
+        named = dict(zip(labels, histories, strict=True))
+        _write_checkpoint(ckpt, committed, done, named, "histories")
+
+    def do_step(index):
+        nonlocal committed, free, opt_state, bests, since, smoothed
+        new_free, new_state, info = step_fn(free, opt_state, key, index)
+        info = {k: np.asarray(v, dtype=np.float64) for k, v in info.items()}
+        wall = time.perf_counter() - t0
+        rows = [
+            _history_row(
+                optimiser_spec,
+                index,
+                {k: float(v[s]) for k, v in info.items()},
+                smoothed[s],
+                bests[s],
+                since[s],
+                wall,
+            )
+            for s in range(len(raws))
+        ]
+        for history, (row, *_) in zip(histories, rows, strict=True):
+            history.append(row)
+        news = tuple([r[k] for r in rows] for k in (1, 2, 3))
+        committed = (new_free, new_state, index + 1, *news)
+        free, opt_state, _, bests, since, smoothed = committed
+        for name, (row, *_) in zip(labels, rows, strict=True):
+            if row["skipped"]:
+                print(
+                    f"\n{name}: step {index}: non-finite gradient, update skipped", file=sys.stderr
+                )
+        costs = info["cost"][np.isfinite(info["cost"])]
+        progress.update(index, float(costs.min()) if costs.size else np.inf, min(bests))
+        if (index + 1) % checkpoint_every == 0:
+            save()
+        return None  # no plateau stop
+
+    first = optimiser_spec.steps if finished else start
+    stopped = _run_steps(
+        optimiser_spec, first, start, stop_after, finished, do_step, save, progress
+    )
+    results = []
+    for s, history in enumerate(histories):
+        raw = {**fixed, **jax.tree_util.tree_map(lambda x, s=s: x[s], free)}
+        vehicle_out, params = tunable.to_params(raw, vehicle)
+        results.append(TuneResult(raw, vehicle_out, params, history, stopped))
+    return results

@@ -93,6 +93,7 @@ ACCEPTED = [
     ("gradient.py", "--quick", "--flag", "--cpu-threads", "1"),
     ("peers.py", "--quick", "--flag"),
     ("tuning.py", "--quick", "--flag"),
+    ("screen_time.py", "--quick", "--rounds", "2"),
     ("store_or_recompute.py", "--cpu-threads", "1", "--quick"),
     # imports closed_loop.py (no --cpu-threads: setup would stop at suspjax.runtime first)
     ("compile_options.py", "--quick", "--calls", "3"),

@@ -126,10 +126,11 @@ def test_window_costs_compare_the_same_last_steps():
     assert list(steps) == [0, 1, 2, 3] and costs[0] == pytest.approx(18 / 4)
 
 
-def _toy_screen(free, optimiser="adam", warmup=0):
+def _toy_screen(free, optimiser="adam", warmup=0, stacked=False, **tune_options):
     """tune_starts on a loss of two groups, ``widths`` (3,) and ``gain``: the cost is
     ``|w - TARGET|² + (gain - 1)²`` plus the step's road noise, common to every start, and
-    NaN where ``w[2] > 2`` (start ``far``, which diverges from its first step)."""
+    NaN where ``w[2] > 2`` (start ``far``, which diverges from its first step). With
+    ``stacked`` the loss has a stacked form (every start at once, vmapped)."""
     from suspjax.screen import Start, tune_starts
     from suspjax.tuning import TERMS, OptimiserSpec
 
@@ -160,6 +161,11 @@ def _toy_screen(free, optimiser="adam", warmup=0):
     spec = OptimiserSpec(
         name=optimiser, learning_rate=0.02, steps=6, patience=2, warmup_steps=warmup
     )
+
+    def build_stacked_loss(t):
+        built.append("stacked")
+        return jax.vmap(build_loss(t), in_axes=(0, None))
+
     result, record, histories = tune_starts(
         tunable,
         starts,
@@ -169,8 +175,10 @@ def _toy_screen(free, optimiser="adam", warmup=0):
         rank_over=3,
         batch=2,
         label="toy",
+        build_stacked_loss=build_stacked_loss if stacked else None,
         key=jax.random.PRNGKey(0),
         vehicle=None,
+        **tune_options,
     )
     return result, record, histories, starts, built
 
@@ -195,6 +203,91 @@ def test_tune_starts_ranks_a_diverged_start_last_and_holds_fixed_widths(free):
     else:  # the free widths moved from the start (0.45), past the target (0.4)
         assert 0.3 < float(result.raw["widths"][0][0]) < 0.4
     assert float(result.raw["gain"]) > 0.05
+
+
+def _without_wall_time(histories):
+    return {
+        k: [{c: v for c, v in row.items() if c != "wall_time"} for row in h]
+        for k, h in histories.items()
+    }
+
+
+@pytest.mark.parametrize("free", [("widths", "gain"), ("gain",)])
+def test_stacked_starts_follow_their_own_tunes(free):
+    """With a stacked loss (every start in one step, suspjax.tuning.tune_stacked) each
+    start's history is the one it has tuned alone (float64: to 1e-12), the NaN start
+    skips every update on its own and ranks last, and the kept result is the same; with
+    ``widths`` fixed (each start its own loss) the starts are tuned one after another."""
+    alone = _toy_screen(free)
+    together = _toy_screen(free, stacked=True)
+    assert together[1]["winner"] == alone[1]["winner"] == "near"
+    # one stacked loss (of one loss), or each start's own loss, as alone
+    shared = "widths" in free
+    assert together[4].count("stacked") == int(shared)
+    assert len(together[4]) - int(shared) == len(alone[4]) == (1 if shared else 4)
+    got, want = _without_wall_time(together[2]), _without_wall_time(alone[2])
+    assert sorted(got) == sorted(want)
+    for name in want:
+        assert [r["step"] for r in got[name]] == [r["step"] for r in want[name]]
+        for column in ("cost", "grad_norm", "smoothed_cost", "skipped", "since_best"):
+            np.testing.assert_allclose(
+                [r[column] for r in got[name]], [r[column] for r in want[name]], rtol=1e-12
+            )
+    assert all(r["skipped"] for r in got["toy.far"])
+    ranked = [
+        [np.nan if x["window_cost"] is None else x["window_cost"] for x in r[1]["starts"]]
+        for r in (together, alone)
+    ]
+    np.testing.assert_allclose(ranked[0], ranked[1], rtol=1e-12)  # (NaN where both are)
+    for a, b in zip(
+        jax.tree_util.tree_leaves(together[0].raw),
+        jax.tree_util.tree_leaves(alone[0].raw),
+        strict=True,
+    ):
+        np.testing.assert_allclose(a, b, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ({"name": "lbfgs", "schedule": "constant"}, "lbfgs is tuned one point at a time"),
+        ({"patience": 3}, "patience=3 < steps=6"),
+    ],
+)
+def test_tune_stacked_refuses_what_it_cannot_stack(spec, message):
+    from suspjax.tuning import OptimiserSpec, tune_stacked
+
+    raw = {"gain": jnp.asarray(0.0)}
+    tunable = Tunable(raw, ("gain",), lambda r, v: (v, r), ("gain",))
+    with pytest.raises(ValueError, match=message):
+        tune_stacked(
+            tunable,
+            [raw, raw],
+            None,
+            None,
+            OptimiserSpec(**{"steps": 6, "patience": 6, **spec}),
+            key=jax.random.PRNGKey(0),
+            vehicle=None,
+            labels=["a", "b"],
+        )
+
+
+@pytest.mark.parametrize("stacked", [False, True])
+def test_an_interrupted_toy_screen_resumes_to_the_uninterrupted_result(stacked, tmp_path):
+    """Stopped after 2 of 6 steps (one start after another: in the first start; stacked:
+    every start at its third step, between two checkpoints), then resumed, the screen ends
+    with the uninterrupted screen's record and histories."""
+    free = ("widths", "gain")
+    whole = _toy_screen(free, stacked=stacked)
+    options = dict(stacked=stacked, out_dir=tmp_path, checkpoint_every=4)
+    assert _toy_screen(free, stop_after=2, **options)[:3] == (None, None, None)
+    assert sorted(p.name for p in tmp_path.glob("*.ckpt")) == (
+        ["toy.starts.ckpt"] if stacked else ["toy.seed.ckpt"]
+    )
+    resumed = _toy_screen(free, resume=True, **options)
+    assert resumed[1] == whole[1]
+    # (as JSON text: the NaN start's rows compare equal)
+    assert json.dumps(_without_wall_time(resumed[2])) == json.dumps(_without_wall_time(whole[2]))
 
 
 def test_an_lbfgs_screen_counts_its_line_searches_and_a_stopped_start_ranks_last():
@@ -288,6 +381,57 @@ def test_a_screen_that_does_not_fit_the_seed_exits_2_before_writing(
     assert not (tmp_path / "out" / "config.json").exists()
 
 
+def test_the_stacked_loss_is_each_points_loss():
+    """fast.make_stacked_loss over three points of the thesis FLC's tunable (the seed and two
+    narrowed starts), float64, on enough roads that the points × roads take the batched
+    core's wide layout (above STACK_BELOW) where one point's roads do not: each point's cost
+    and terms are fast.make_loss's, and the gradient of the costs' sum is each point's own."""
+    from suspjax import fast, roads
+    from suspjax.cost import CostReferences, CostSpec, CostWeights
+    from suspjax.fast.controllers import STACK_BELOW
+    from suspjax.parameterise import split
+
+    params = fuzzy.thesis_params()
+    tunable = make_tunable({"type": "fuzzy"}, params, front_axle(), FAMILY_GROUPS["fuzzy"])
+    starts = narrowed_starts(tunable, params, input=0, sets=2, sigma=SIGMA)[:3]
+    n_roads = STACK_BELOW // len(starts) + 2
+    assert n_roads <= STACK_BELOW < n_roads * len(starts)
+    batch = roads.iso8608_batch(
+        jax.random.PRNGKey(4),
+        roads.time_grid(0.15, 1e-3),
+        n_roads,
+        road_class="E",
+        speed=20.0,
+        n_wheels=2,
+        n_components=32,
+        tracks="correlated",
+        correlation=0.5,
+    )
+    spec = CostSpec(CostWeights(), CostReferences(0.8, 0.05, 0.01), 0.02, 500.0, skip=0.05)
+    args = (fast.front_axle(), fast.fuzzy_controller(), tunable)
+    args += (front_axle().default_params(), 1e-3, spec)
+    one = jax.jit(jax.value_and_grad(fast.make_loss(*args), has_aux=True))
+    stacked = fast.make_stacked_loss(*args)
+
+    def total(free):
+        costs, terms = stacked(free, batch)
+        return jnp.sum(costs), (costs, terms)
+
+    frees = [split(start.raw, tunable.free)[0] for start in starts]
+    free = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *frees)
+    (_, (costs, terms)), grads = jax.jit(jax.value_and_grad(total, has_aux=True))(free)
+    assert costs.shape == (3,) and costs.dtype == jnp.float64
+    for s, point in enumerate(frees):
+        (value, want_terms), want = one(point, batch)
+        np.testing.assert_allclose(costs[s], value, rtol=1e-12)
+        for k, v in want_terms.items():
+            np.testing.assert_allclose(terms[k][s], v, rtol=1e-12, err_msg=k)
+        for a, b in zip(
+            jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(want), strict=True
+        ):
+            np.testing.assert_allclose(a[s], b, rtol=1e-9, atol=1e-12 * float(np.max(np.abs(b))))
+
+
 def _rows(path):
     with path.open() as f:
         return list(csv.DictReader(f))
@@ -329,12 +473,13 @@ def screened(tmp_path_factory):
     alone["tuning"]["vehicle_distribution"] = {"sprung_mass": 0.2, "tire_stiffness": 0.1}
     alone["tuning"]["optimiser"]["steps"] = record["steps"]
     assert run(load_config(alone), base / "alone") == 0
-    # The screen interrupted in its first start (as a Ctrl-C would, after a checkpoint),
-    # resumed and interrupted again in its second (the first then finished), then resumed.
+    # The screen (its starts stacked in one step) interrupted after 2 of its 4 steps (as a
+    # Ctrl-C would, at a checkpoint), resumed and interrupted again after its third (between
+    # two checkpoints: the interruption writes one), then resumed.
     small = lambda: load_config(copy.deepcopy(SMALL))  # noqa: E731
     assert run(small(), base / "resumed", stop_after=2) == 130
     assert not (base / "resumed" / "screen.json").exists()
-    assert run(small(), base / "resumed", resume=True, stop_after=3) == 130
+    assert run(small(), base / "resumed", resume=True, stop_after=1) == 130
     assert run(small(), base / "resumed", resume=True) == 0
     return base, record
 

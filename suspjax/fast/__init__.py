@@ -12,7 +12,8 @@ metrics and cost accumulated inside the scan:
   per-road controllers' parameter pytrees);
 * roads — :func:`iso8608_batch`, the same roads as :func:`suspjax.roads.iso8608_batch`,
   generated much faster on the simulation grid;
-* tuning — :func:`make_loss`, a drop-in for :func:`suspjax.tuning.make_loss`;
+* tuning — :func:`make_loss`, a drop-in for :func:`suspjax.tuning.make_loss`, and
+  :func:`make_stacked_loss`, the loss of several points at once (a screen's starts);
 * sweeps — :func:`sweep`: roads × parameter sets × cost weightings, sharded over every
   device (:mod:`suspjax.sharding`).
 """
@@ -31,7 +32,7 @@ from suspjax.fast.core import FastResult, pick_chunk, simulate
 from suspjax.fast.models import FastModel, front_axle, quarter_car, rk4
 from suspjax.fast.roads import iso8608_batch
 from suspjax.fast.sweep import SweepResult, sweep
-from suspjax.fast.tuning import make_loss, references_from
+from suspjax.fast.tuning import make_loss, make_stacked_loss, references_from
 
 __all__ = [
     "FastController",
@@ -43,6 +44,7 @@ __all__ = [
     "front_axle",
     "iso8608_batch",
     "make_loss",
+    "make_stacked_loss",
     "fuzzy_controller",
     "passive",
     "pick_chunk",

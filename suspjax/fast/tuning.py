@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 
 from suspjax.cost import TERMS, CostReferences, CostSpec, CostWeights
@@ -47,6 +48,59 @@ def make_loss(
         # As suspjax.tuning.make_loss: a diverged road makes the cost infinite (the tuner
         # then skips the step).
         total = jnp.where(jnp.any(result.diverged), jnp.inf, means["total"])
+        return total, {k: means[k] for k in TERMS}
+
+    return loss
+
+
+def make_stacked_loss(
+    model: FastModel,
+    controller: FastController,
+    tunable: Tunable,
+    vehicle: Any,
+    dt: float,
+    cost: CostSpec,
+    **options,
+) -> Callable:
+    """``loss(free_stacked, roads) -> (costs, terms)``: :func:`make_loss` for ``S`` points of
+    ``tunable`` at once, each on the same ``B`` roads (a screen's starts, :mod:`suspjax.screen`).
+
+    ``free_stacked`` is the free part of a raw point with a leading axis of ``S`` points;
+    ``costs`` is ``(S,)``, each point's :func:`make_loss` cost (infinite where one of its
+    roads diverged), ``terms`` ``{term: (S,)}``. The ``S B`` runs are one batch of the
+    batched core (``batch_params``: one parameter set per run), so a step over every
+    point runs one program: at the front axle's 11 starts × 16 roads a tuning step of
+    every start took 0.22–0.32 of the time of 11 single-start steps (docs/PERFORMANCE.md,
+    run 40). The tunable may not map its raw point to the vehicle (a fuzzy tunable's
+    vehicle is fixed; ``jax.vmap`` refuses one that maps it).
+    """
+    options = {"checkpoint": "adjoint", **options}
+    _, fixed = split(tunable.raw, tunable.free)
+
+    def loss(free_stacked, roads):
+        n_sets = jax.tree_util.tree_leaves(free_stacked)[0].shape[0]
+        n_roads = roads.shape[0]
+        vehicle_, params = jax.vmap(
+            lambda free: tunable.to_params({**fixed, **free}, vehicle), out_axes=(None, 0)
+        )(free_stacked)
+        # run k = s B + b: point s on road b
+        params = jax.tree_util.tree_map(lambda x: jnp.repeat(x, n_roads, axis=0), params)
+        runs = jnp.tile(roads, (n_sets,) + (1,) * (roads.ndim - 1))
+        result = simulate(
+            model,
+            vehicle_,
+            controller,
+            params,
+            runs,
+            dt,
+            metrics=False,
+            cost=cost,
+            batch_params=True,
+            **options,
+        )
+        means = {k: jnp.mean(v.reshape(n_sets, n_roads), axis=1) for k, v in result.cost.items()}
+        diverged = jnp.any(result.diverged.reshape(n_sets, n_roads), axis=1)
+        total = jnp.where(diverged, jnp.inf, means["total"])
         return total, {k: means[k] for k in TERMS}
 
     return loss
