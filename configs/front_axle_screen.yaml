@@ -3,8 +3,8 @@
 # sets narrowed to σ = 3 cm, each tuned for 60 steps on the same training roads; the one with
 # the lowest training cost over its last 20 steps is flc_tuned. From the preset alone the tuner
 # ends in a higher basin (docs/PERFORMANCE.md, runs 34-38); the screen costs 11 × 60 steps,
-# stacked in one step (18 s of tuning here with its compile, against 9-14 s for
-# front_axle.yaml's FLC: run 40), and kept ZE + PS on four training-road streams of four
+# stacked in one step (18 s of tuning here with its compile, run 40; front_axle.yaml's FLC
+# tune took 9-14 s in run 38), and kept ZE + PS on four training-road streams of four
 # (run 38).
 #   python -m suspjax.tune configs/front_axle_screen.yaml
 model:

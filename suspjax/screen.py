@@ -177,7 +177,8 @@ def tune_starts(
             such form. With it, ``widths`` free and an optimiser other than ``lbfgs``, the
             starts are tuned together (:func:`suspjax.tuning.tune_stacked`: one program
             per step, the roads drawn once; each start's history and result are its own
-            tune's, to rounding), else one after another.
+            tune's, to rounding), else one after another (and so does a resumed screen
+            whose starts were checkpointed one by one).
         **tune_options: :func:`suspjax.tuning.tune`'s ``key``, ``vehicle``, ``out_dir``,
             ``checkpoint_every``, ``resume``, ``stop_after``.
 
@@ -196,7 +197,15 @@ def tune_starts(
     spec = spec._replace(patience=spec.steps)
     shared = "widths" in tunable.free
     stacked = None
-    if shared and build_stacked_loss is not None and spec.name != "lbfgs":
+    out_dir = tune_options.get("out_dir")
+    # a screen checkpointed start by start (by suspjax before its starts were stacked, or
+    # an item without a stacked loss) resumes start by start: nothing it ran is lost
+    by_start = (
+        tune_options.get("resume")
+        and out_dir is not None
+        and any((out_dir / f"{label}.{start.label}.ckpt").exists() for start in starts)
+    )
+    if shared and build_stacked_loss is not None and spec.name != "lbfgs" and not by_start:
         stacked = build_stacked_loss(tunable)
     if stacked is not None:
         results = tune_stacked(

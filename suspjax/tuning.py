@@ -436,22 +436,27 @@ def _history_row(spec: OptimiserSpec, index: int, info: dict, smoothed, best, si
     return row, new_best, new_since, new_smoothed
 
 
-def _read_checkpoint(ckpt: Path | None, resume: bool) -> dict:
+def _read_checkpoint(ckpt: Path | None, resume: bool, key: str) -> dict:
     """The payload of ``ckpt`` with its parameters and optimiser state as JAX arrays, or
-    ``{}`` where there is nothing to resume."""
+    ``{}`` where there is nothing to resume; ``key``: the histories' key it must have
+    (:func:`_write_checkpoint`)."""
     if not (resume and ckpt is not None and ckpt.exists()):
         return {}
     saved = pickle.loads(ckpt.read_bytes())
+    if key not in saved:
+        raise ValueError(f"{ckpt}: not a checkpoint of this loop (no {key!r}); remove it")
     arrays = {k: jax.tree_util.tree_map(jnp.asarray, saved[k]) for k in ("free_raw", "opt_state")}
     return {**saved, **arrays}
 
 
-def _write_checkpoint(ckpt: Path | None, committed, done, histories: dict, key: str) -> None:
-    """``ckpt``: ``committed``'s parameters, optimiser state and plateau test, and the
-    histories to its step, under ``key``: ``"history"`` (one, :func:`tune`) or
+def _write_checkpoint(
+    out_dir: Path | None, ckpt_name: str, committed, done, histories: dict, key: str
+) -> None:
+    """``out_dir/ckpt_name``: ``committed``'s parameters, optimiser state and plateau test,
+    and the histories to its step, under ``key``: ``"history"`` (one, :func:`tune`) or
     ``"histories"`` (a list, :func:`tune_stacked`); beside it each ``<name>_history.csv``.
     Both written atomically."""
-    if ckpt is None:
+    if out_dir is None:
         return
     raw, opt_state, n_done, best, _, _ = committed
     kept = {name: history[:n_done] for name, history in histories.items()}
@@ -463,9 +468,9 @@ def _write_checkpoint(ckpt: Path | None, committed, done, histories: dict, key: 
         "stopped": done,
         "best": best,
     }
-    write_atomic(ckpt, pickle.dumps(payload))
+    write_atomic(out_dir / ckpt_name, pickle.dumps(payload))
     for name, history in kept.items():
-        write_atomic(ckpt.parent / f"{name}_history.csv", _history_csv(history))
+        write_atomic(out_dir / f"{name}_history.csv", _history_csv(history))
 
 
 def _run_steps(spec, first: int, start: int, stop_after, finished, do_step, save, progress) -> str:
@@ -570,7 +575,7 @@ def tune(
         )
     opt_state = stepper.init(free_raw)
     ckpt = out_dir / f"{label}.ckpt" if out_dir is not None else None
-    saved = _read_checkpoint(ckpt, resume)
+    saved = _read_checkpoint(ckpt, resume, "history")
     if saved:
         free_raw, opt_state = saved["free_raw"], saved["opt_state"]
     history: list[dict] = saved.get("history", [])
@@ -591,7 +596,7 @@ def tune(
     committed = (free_raw, opt_state, len(history), best, since_best, smoothed)
 
     def save(done: str | None = None):
-        _write_checkpoint(ckpt, committed, done, {label: history}, "history")
+        _write_checkpoint(out_dir, f"{label}.ckpt", committed, done, {label: history}, "history")
 
     def do_step(index):
         nonlocal committed, free_raw, opt_state, best, since_best, smoothed
@@ -655,7 +660,8 @@ def tune_stacked(
             (:func:`suspjax.fast.make_stacked_loss` of ``tunable``).
         labels: one per point: its history CSV is ``<labels[s]>_history.csv`` in ``out_dir``.
         label: the checkpoint is ``<label>.ckpt`` (every point's state in one file) and the
-            progress line's name.
+            progress line's name (it shows the step's lowest cost and the lowest smoothed
+            best over the points, which may be two points').
         Others: as :func:`tune`.
 
     Returns:
@@ -669,8 +675,11 @@ def tune_stacked(
             f"tune_stacked: patience={optimiser_spec.patience} < steps="
             f"{optimiser_spec.steps}: stacked points run all their steps (no plateau stop)"
         )
-    if len(labels) != len(raws) or not raws:
-        raise ValueError(f"tune_stacked: {len(raws)} points and {len(labels)} labels")
+    if len(labels) != len(raws) or not raws or len(set(labels)) != len(labels):
+        raise ValueError(
+            f"tune_stacked: {len(raws)} points and labels {labels!r}: give one distinct "
+            "label per point"
+        )
     optimiser = make_optimiser(optimiser_spec)
     step_fn = make_stacked_step(loss, optimiser, sample_roads, compiler_options=compiler_options)
     _, fixed = split(tunable.raw, tunable.free)
@@ -678,8 +687,12 @@ def tune_stacked(
     free = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *frees)
     opt_state = jax.vmap(lambda r: init_state(optimiser, r))(free)
     ckpt = out_dir / f"{label}.ckpt" if out_dir is not None else None
-    saved = _read_checkpoint(ckpt, resume)
+    saved = _read_checkpoint(ckpt, resume, "histories")
     if saved:
+        if len(saved["histories"]) != len(raws):
+            raise ValueError(
+                f"{ckpt}: a checkpoint of {len(saved['histories'])} points, not {len(raws)}"
+            )
         free, opt_state = saved["free_raw"], saved["opt_state"]
     histories: list[list[dict]] = saved.get("histories", [[] for _ in raws])
     start, finished = saved.get("step", 0), saved.get("stopped")
@@ -693,7 +706,7 @@ def tune_stacked(
 
     def save(done: str | None = None):
         named = dict(zip(labels, histories, strict=True))
-        _write_checkpoint(ckpt, committed, done, named, "histories")
+        _write_checkpoint(out_dir, f"{label}.ckpt", committed, done, named, "histories")
 
     def do_step(index):
         nonlocal committed, free, opt_state, bests, since, smoothed

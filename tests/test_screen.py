@@ -272,22 +272,39 @@ def test_tune_stacked_refuses_what_it_cannot_stack(spec, message):
         )
 
 
-@pytest.mark.parametrize("stacked", [False, True])
-def test_an_interrupted_toy_screen_resumes_to_the_uninterrupted_result(stacked, tmp_path):
-    """Stopped after 2 of 6 steps (one start after another: in the first start; stacked:
-    every start at its third step, between two checkpoints), then resumed, the screen ends
-    with the uninterrupted screen's record and histories."""
+@pytest.mark.parametrize(
+    "first, then, stops, checkpoints",
+    [
+        # one start after another: stopped in the first start, then in the second (the
+        # first finished), then resumed
+        (False, False, (2, 5), ["toy.seed.ckpt"]),
+        # stacked: every start stopped after 2 steps, then after the third (between two
+        # checkpoints: the interruption writes one), then resumed
+        (True, True, (2, 1), ["toy.starts.ckpt"]),
+        # checkpointed start by start (as before the starts were stacked), resumed where a
+        # stacked loss exists: it goes on start by start, losing nothing
+        (False, True, (2,), ["toy.seed.ckpt"]),
+    ],
+)
+def test_an_interrupted_toy_screen_resumes_to_the_uninterrupted_result(
+    first, then, stops, checkpoints, tmp_path
+):
     free = ("widths", "gain")
-    whole = _toy_screen(free, stacked=stacked)
-    options = dict(stacked=stacked, out_dir=tmp_path, checkpoint_every=4)
-    assert _toy_screen(free, stop_after=2, **options)[:3] == (None, None, None)
-    assert sorted(p.name for p in tmp_path.glob("*.ckpt")) == (
-        ["toy.starts.ckpt"] if stacked else ["toy.seed.ckpt"]
-    )
-    resumed = _toy_screen(free, resume=True, **options)
-    assert resumed[1] == whole[1]
-    # (as JSON text: the NaN start's rows compare equal)
-    assert json.dumps(_without_wall_time(resumed[2])) == json.dumps(_without_wall_time(whole[2]))
+    whole = _toy_screen(free, stacked=first)
+    options = dict(out_dir=tmp_path, checkpoint_every=4)
+    for k, stop in enumerate(stops):
+        stacked = first if k == 0 else then
+        got = _toy_screen(free, stacked=stacked, stop_after=stop, resume=k > 0, **options)
+        assert got[:3] == (None, None, None)
+        if k == 0:
+            assert sorted(p.name for p in tmp_path.glob("*.ckpt")) == checkpoints
+    for _ in range(2):  # resumed to the end, then resumed again with nothing left to run
+        resumed = _toy_screen(free, stacked=then, resume=True, **options)
+        assert resumed[1] == whole[1]
+        # (as JSON text: the NaN start's rows compare equal)
+        text = json.dumps(_without_wall_time(resumed[2]))
+        assert text == json.dumps(_without_wall_time(whole[2]))
+    assert (tmp_path / "toy.starts.ckpt").exists() == first  # (case 3: never stacked)
 
 
 def test_an_lbfgs_screen_counts_its_line_searches_and_a_stopped_start_ranks_last():
@@ -382,10 +399,11 @@ def test_a_screen_that_does_not_fit_the_seed_exits_2_before_writing(
 
 
 def test_the_stacked_loss_is_each_points_loss():
-    """fast.make_stacked_loss over three points of the thesis FLC's tunable (the seed and two
-    narrowed starts), float64, on enough roads that the points × roads take the batched
-    core's wide layout (above STACK_BELOW) where one point's roads do not: each point's cost
-    and terms are fast.make_loss's, and the gradient of the costs' sum is each point's own."""
+    """fast.make_stacked_loss over four points of the thesis FLC's tunable (the seed, two
+    narrowed starts and one that diverges), float64, on enough roads that the points × roads
+    take the batched core's wide layout (above STACK_BELOW) where one point's roads do not:
+    each point's cost and terms are fast.make_loss's (infinite for the diverged one), and
+    the gradient of the costs' sum is each other point's own."""
     from suspjax import fast, roads
     from suspjax.cost import CostReferences, CostSpec, CostWeights
     from suspjax.fast.controllers import STACK_BELOW
@@ -394,6 +412,9 @@ def test_the_stacked_loss_is_each_points_loss():
     params = fuzzy.thesis_params()
     tunable = make_tunable({"type": "fuzzy"}, params, front_axle(), FAMILY_GROUPS["fuzzy"])
     starts = narrowed_starts(tunable, params, input=0, sets=2, sigma=SIGMA)[:3]
+    # and a point whose gain (e^25 times the seed's) makes its roads diverge
+    gain = jnp.full_like(starts[0].raw["output_gain"], 25.0)  # (typed as the others: no recompile)
+    starts.append(starts[0]._replace(raw={**starts[0].raw, "output_gain": gain}))
     n_roads = STACK_BELOW // len(starts) + 2
     assert n_roads <= STACK_BELOW < n_roads * len(starts)
     batch = roads.iso8608_batch(
@@ -420,8 +441,9 @@ def test_the_stacked_loss_is_each_points_loss():
     frees = [split(start.raw, tunable.free)[0] for start in starts]
     free = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *frees)
     (_, (costs, terms)), grads = jax.jit(jax.value_and_grad(total, has_aux=True))(free)
-    assert costs.shape == (3,) and costs.dtype == jnp.float64
-    for s, point in enumerate(frees):
+    assert costs.shape == (4,) and costs.dtype == jnp.float64
+    assert costs[3] == np.inf == one(frees[3], batch)[0][0]
+    for s, point in enumerate(frees[:3]):  # unmoved by the diverged point beside them
         (value, want_terms), want = one(point, batch)
         np.testing.assert_allclose(costs[s], value, rtol=1e-12)
         for k, v in want_terms.items():
