@@ -307,6 +307,37 @@ def test_an_interrupted_toy_screen_resumes_to_the_uninterrupted_result(
     assert (tmp_path / "toy.starts.ckpt").exists() == first  # (case 3: never stacked)
 
 
+@pytest.mark.parametrize("stacked", [False, True])
+def test_a_ctrl_c_in_a_toy_screen_saves_its_last_step_and_resumes(stacked, tmp_path, monkeypatch):
+    """A KeyboardInterrupt right after step 2 (its progress line: no periodic checkpoint
+    yet) writes a checkpoint with the three finished steps, and the screen resumed from it
+    ends as an uninterrupted one; one start after another and stacked."""
+    import pickle
+
+    from suspjax import tuning
+
+    free = ("widths", "gain")
+    whole = _toy_screen(free, stacked=stacked)
+    update = tuning._Progress.update
+
+    def interrupted(self, step, cost, best):
+        update(self, step, cost, best)
+        if step == 2:
+            raise KeyboardInterrupt
+
+    options = dict(stacked=stacked, out_dir=tmp_path, checkpoint_every=4)
+    monkeypatch.setattr(tuning._Progress, "update", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        _toy_screen(free, **options)
+    monkeypatch.undo()
+    ckpt = tmp_path / ("toy.starts.ckpt" if stacked else "toy.seed.ckpt")
+    assert pickle.loads(ckpt.read_bytes())["step"] == 3
+    resumed = _toy_screen(free, resume=True, **options)
+    assert resumed[1] == whole[1]
+    text = json.dumps(_without_wall_time(resumed[2]))
+    assert text == json.dumps(_without_wall_time(whole[2]))
+
+
 def test_an_lbfgs_screen_counts_its_line_searches_and_a_stopped_start_ranks_last():
     """With ``optimiser: lbfgs`` the diverged start stops at its first L-BFGS step (its
     batch is fixed, so every later step would skip again); it ranks last instead of
