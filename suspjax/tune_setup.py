@@ -198,6 +198,14 @@ def fast_twins(model_cfg: dict, spec: dict):
 TUNE_FAST_FAMILIES = ("fuzzy", "passive", "skyhook")
 
 
+def _tuning_twins(cfg: dict, seed):
+    """The seed's :func:`fast_twins` where its family is tuned on the batched core
+    (:data:`TUNE_FAST_FAMILIES`), else ``None``."""
+    if seed.spec["type"] not in TUNE_FAST_FAMILIES:
+        return None
+    return fast_twins(cfg["model"], seed.spec)
+
+
 def make_tuning_loss(
     cfg: dict, model, seed, tunable, vehicle, dt: float, cost: CostSpec, *, use_fast: bool
 ) -> Callable:
@@ -207,8 +215,7 @@ def make_tuning_loss(
     cost infinite when a road diverged."""
     from suspjax.tuning import make_loss
 
-    use_fast = use_fast and seed.spec["type"] in TUNE_FAST_FAMILIES
-    twins = fast_twins(cfg["model"], seed.spec) if use_fast else None
+    twins = _tuning_twins(cfg, seed) if use_fast else None
     if twins is None:
         return make_loss(model, seed.controller, tunable, vehicle, dt, cost)
     from suspjax import fast
@@ -223,7 +230,7 @@ def make_tuning_stacked_loss(
     (:func:`suspjax.fast.make_stacked_loss`: a screen's starts), or ``None`` where the seed
     has no twins there (:func:`make_tuning_loss` is then per-road, and the starts are
     tuned one after another)."""
-    twins = fast_twins(cfg["model"], seed.spec) if seed.spec["type"] in TUNE_FAST_FAMILIES else None
+    twins = _tuning_twins(cfg, seed)
     if twins is None:
         return None
     from suspjax import fast

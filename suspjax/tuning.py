@@ -18,6 +18,7 @@ line-search trial (the ``evaluations`` column).
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import pickle
 import sys
@@ -206,24 +207,27 @@ def make_step(
     def step(free_raw, opt_state, key, index):
         roads = sample_roads(threefry.fold_in(key, index))
         (value, terms), grads = jax.value_and_grad(loss, has_aux=True)(free_raw, roads)
-        grad_norm = optax.tree_utils.tree_norm(grads)
-        finite = jnp.isfinite(grad_norm) & jnp.isfinite(value)
-        grads = jax.tree_util.tree_map(lambda g: jnp.where(finite, g, 0.0), grads)
-        updates, new_state = optimiser.update(grads, opt_state, free_raw)
-        new_raw = optax.apply_updates(free_raw, updates)
-        # A non-finite gradient leaves parameters and optimiser state untouched.
-        keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
-        new_raw = jax.tree_util.tree_map(keep, new_raw, free_raw)
-        new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
+        new_raw, new_state, grad_norm, finite = _guarded_update(
+            optimiser, grads, value, opt_state, free_raw
+        )
         info = {"cost": value, **terms, "grad_norm": grad_norm, "skipped": ~finite}
         return new_raw, new_state, {**info, "evaluations": jnp.ones((), jnp.int32)}
 
     return _jit_step(step, compiler_options)
 
 
-def _per_point(mask, x):
-    """``mask`` ``(S,)`` shaped to broadcast against ``x`` ``(S, ...)``."""
-    return mask.reshape(mask.shape + (1,) * (x.ndim - 1))
+def _guarded_update(optimiser, grads, value, opt_state, free_raw):
+    """``optimiser``'s update of one point: ``(new_raw, new_state, grad_norm, finite)``. A
+    non-finite cost or gradient leaves parameters and optimiser state untouched."""
+    grad_norm = optax.tree_utils.tree_norm(grads)
+    finite = jnp.isfinite(grad_norm) & jnp.isfinite(value)
+    grads = jax.tree_util.tree_map(lambda g: jnp.where(finite, g, 0.0), grads)
+    updates, new_state = optimiser.update(grads, opt_state, free_raw)
+    new_raw = optax.apply_updates(free_raw, updates)
+    keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
+    new_raw = jax.tree_util.tree_map(keep, new_raw, free_raw)
+    new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
+    return new_raw, new_state, grad_norm, finite
 
 
 def make_stacked_step(
@@ -253,14 +257,11 @@ def make_stacked_step(
             return jnp.sum(costs), (costs, terms)
 
         (_, (values, terms)), grads = jax.value_and_grad(total, has_aux=True)(free_stacked)
-        grad_norm = jax.vmap(optax.tree_utils.tree_norm)(grads)
-        finite = jnp.isfinite(grad_norm) & jnp.isfinite(values)
-        grads = jax.tree_util.tree_map(lambda g: jnp.where(_per_point(finite, g), g, 0.0), grads)
-        updates, new_state = jax.vmap(optimiser.update)(grads, opt_state, free_stacked)
-        new_raw = optax.apply_updates(free_stacked, updates)
-        keep = lambda new, old: jnp.where(_per_point(finite, new), new, old)  # noqa: E731
-        new_raw = jax.tree_util.tree_map(keep, new_raw, free_stacked)
-        new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
+        # make_step's update, point by point
+        update = functools.partial(_guarded_update, optimiser)
+        new_raw, new_state, grad_norm, finite = jax.vmap(update)(
+            grads, values, opt_state, free_stacked
+        )
         info = {"cost": values, **terms, "grad_norm": grad_norm, "skipped": ~finite}
         return new_raw, new_state, {**info, "evaluations": jnp.ones_like(values, jnp.int32)}
 
